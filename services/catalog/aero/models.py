@@ -46,5 +46,7 @@ class AeroDatabase(Base):
     cd_mean: Mapped[float | None] = mapped_column(Float)
     cd_min: Mapped[float | None] = mapped_column(Float)
     cd_max: Mapped[float | None] = mapped_column(Float)
+    #: science warnings counted per kind: ``[{"kind": ..., "count": ..., "message": ...}]``
+    warnings: Mapped[list | None] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), server_default=func.now())
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime())

@@ -59,6 +59,8 @@ class Ensemble(Base):
     final_angular_speed_p50_rad_s: Mapped[float | None] = mapped_column(Float)
     final_angular_speed_p95_rad_s: Mapped[float | None] = mapped_column(Float)
     summary: Mapped[dict | None] = mapped_column(JSON)
+    #: science warnings counted per kind: ``[{"kind": ..., "count": ..., "message": ...}]``
+    warnings: Mapped[list | None] = mapped_column(JSON)
 
 
 class TrajectoryMember(Base):
@@ -96,3 +98,7 @@ class TrajectoryMember(Base):
     final_state: Mapped[dict] = mapped_column(JSON)
     stations: Mapped[dict] = mapped_column(JSON)
     history_sha256: Mapped[str | None] = mapped_column(ForeignKey("blobs.sha256"))
+    mach_clamped_evaluations: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    tumbling_alignment_max_axis: Mapped[float | None] = mapped_column(Float)
+    tumbling_alignment_mid_axis: Mapped[float | None] = mapped_column(Float)
+    tumbling_alignment_min_axis: Mapped[float | None] = mapped_column(Float)

@@ -9,7 +9,7 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from services.catalog.db import Base, UTCDateTime
 
-JOB_KINDS = ("aero_chunk", "aero_assemble", "ensemble_batch")
+JOB_KINDS = ("aero_chunk", "aero_assemble", "ensemble_batch", "cfd_mesh", "cfd_orientation")
 JOB_STATUSES = ("queued", "running", "done", "failed")
 
 
@@ -24,7 +24,10 @@ class Job(Base):
     __tablename__ = "jobs"
     __table_args__ = (
         CheckConstraint("status IN ('queued', 'running', 'done', 'failed')", name="status"),
-        CheckConstraint("kind IN ('aero_chunk', 'aero_assemble', 'ensemble_batch')", name="kind"),
+        CheckConstraint(
+            "kind IN ('aero_chunk', 'aero_assemble', 'ensemble_batch', 'cfd_mesh', 'cfd_orientation')",
+            name="kind",
+        ),
         {"sqlite_autoincrement": True},  # ids are never reused (migration 0002)
     )
 
@@ -42,6 +45,14 @@ class Job(Base):
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     lease_until: Mapped[datetime | None] = mapped_column(UTCDateTime())
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: ``host:pid:start`` of the process holding the lease (an embedded restart takes over at once)
+    owner: Mapped[str | None] = mapped_column(String(200))
+    #: last publish to a runner or broker (None: never sent)
+    submitted_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: backoff after a transient failure: not claimed or published before this
+    not_before: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: start of the current attempt
+    claimed_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     error: Mapped[str | None] = mapped_column(Text)
     result_sha256: Mapped[str | None] = mapped_column(ForeignKey("blobs.sha256"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), server_default=func.now())
