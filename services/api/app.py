@@ -12,7 +12,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from services.api import errors
-from services.api.limits import BodySizeLimit
+from services.api.limits import BodySizeLimit, JsonLimits
 from services.catalog.blobs.store import BlobStore, make_backend
 from services.catalog.db import session_factory
 from services.catalog.hashing import MODEL_VERSION
@@ -80,7 +80,8 @@ def create_app(
     app.state.sessions = session_factory(settings.database_url_value)
     app.state.blobs = BlobStore(make_backend(settings.blob_location, settings.s3_endpoint_url))
     errors.install(app)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
     for router in (system_router, fragments_router, aero_router, ensembles_router):
         app.include_router(router)
     return app

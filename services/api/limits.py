@@ -1,12 +1,17 @@
-"""Request-body size limit (HTTP 413) enforced before the body is parsed.
+"""Request-body limits enforced before the body is parsed.
 
-A declared ``Content-Length`` above the limit is refused at once; a body without one (chunked)
-is counted as it streams and refused as soon as it passes the limit.
+``BodySizeLimit``: a declared ``Content-Length`` above the limit is refused at once (413); a body
+without one (chunked) is counted as it streams and refused as soon as it passes the limit.
+``JsonLimits``: a JSON body is bounded in size (413) and nesting depth (400) before any route
+parses it (a 100,000-deep array made Python's json module raise RecursionError: a 500).
 """
 
 from __future__ import annotations
 
 import json
+import re
+
+import numpy as np
 
 
 class _BodyTooLarge(Exception):
@@ -79,3 +84,100 @@ class BodySizeLimit:
         except _BodyTooLarge:
             if not started:
                 await self._reject(send)
+
+
+#: Deepest JSON nesting accepted in a request body. The catalogue's bodies nest at most ~5 levels
+#: (an ensemble's sampling distribution); Python's json module recurses once per level and raises
+#: RecursionError near 1,000, so anything deeper must be refused before it is parsed.
+MAX_JSON_DEPTH = 64
+_JSON_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)
+_BODY_METHODS = ("POST", "PUT", "PATCH")
+
+
+def json_depth(data: bytes) -> int:
+    """Largest nesting depth of ``[`` / ``{`` in a JSON text, without parsing it (no recursion).
+
+    String contents are removed first, so brackets inside strings do not count; an unbalanced or
+    otherwise malformed text is left for the JSON parser to refuse.
+    """
+    if not data:
+        return 0
+    stripped = _JSON_STRING.sub(b'""', data)
+    a = np.frombuffer(stripped, dtype=np.uint8)
+    step = ((a == 0x5B) | (a == 0x7B)).astype(np.int32) - ((a == 0x5D) | (a == 0x7D)).astype(np.int32)
+    return int(np.cumsum(step).max(initial=0))
+
+
+def _is_json(scope) -> bool:
+    """A body the API parses as JSON: ``application/json``, ``*/*+json``, or no content type at all
+    (FastAPI parses a body without one as JSON)."""
+    for name, value in scope.get("headers", ()):
+        if name == b"content-type":
+            main = value.split(b";", 1)[0].strip().lower()
+            plus_json = main.startswith(b"application/") and main.endswith(b"+json")
+            return main == b"application/json" or plus_json
+    return True
+
+
+async def _send_error(send, status: int, code: str, message: str) -> None:
+    body = json.dumps({"error": {"code": code, "message": message, "field": "body"}}).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})
+
+
+class JsonLimits:
+    """Pure ASGI middleware: a JSON request body is read (at most ``max_bytes``, else 413) and its
+    nesting depth checked (above ``max_depth``: 400) before any route parses it; the body is then
+    handed to the route unchanged. Non-JSON bodies (mesh and CSV uploads) pass straight through."""
+
+    def __init__(self, app, max_bytes: int, max_depth: int = MAX_JSON_DEPTH) -> None:
+        self.app = app
+        self.max_bytes = int(max_bytes)
+        self.max_depth = int(max_depth)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope.get("method") not in _BODY_METHODS or not _is_json(scope):
+            return await self.app(scope, receive, send)
+        too_large = (
+            f"JSON request body is larger than the limit of {self.max_bytes} bytes (FRAGCAT_MAX_JSON_BYTES)"
+        )
+        chunks, size = [], 0
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return None
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                return await _send_error(send, 413, "too_large", too_large)
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        data = b"".join(chunks)
+        depth = json_depth(data)
+        if depth > self.max_depth:
+            return await _send_error(
+                send,
+                400,
+                "json_too_deep",
+                f"JSON body nests {depth} levels deep; the limit is {self.max_depth}",
+            )
+        replayed = False
+
+        async def replay():
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": data, "more_body": False}
+            return await receive()
+
+        return await self.app(scope, replay, send)

@@ -36,6 +36,8 @@ class Settings(BaseSettings):
     job_max_attempts : claims after which a job is marked failed instead of retried
     require_api_key_for_reads : if true, GET endpoints need ``X-API-Key`` too (writes always do)
     max_upload_bytes : largest accepted request body (mesh or CSV upload), bytes; default 50 MB
+    max_json_bytes : largest accepted JSON request body, bytes; default 1 MiB (JSON bodies are
+        also refused above 64 levels of nesting, before they are parsed)
     max_ensemble_members : largest ``n`` (and ``n + additional``) of one ensemble
     ensemble_batch_size : members per ensemble job
     aero_chunk_directions : flow directions per aero-table job (one Mach number per job)
@@ -60,6 +62,7 @@ class Settings(BaseSettings):
     reaper_interval_s: float = Field(default=30.0, gt=0)
     require_api_key_for_reads: bool = False
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
+    max_json_bytes: int = Field(default=1024 * 1024, gt=0)
     max_ensemble_members: int = Field(default=100_000, ge=1)
     ensemble_batch_size: int = Field(default=50, ge=1)
     aero_chunk_directions: int = Field(default=2048, ge=1)
