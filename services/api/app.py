@@ -11,7 +11,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from services.api import errors
+from services.api import errors, openapi_doc
 from services.api.limits import BodySizeLimit, JsonLimits
 from services.catalog.blobs.store import BlobStore, make_backend
 from services.catalog.db import session_factory
@@ -66,8 +66,9 @@ def create_app(
 
     app = FastAPI(
         title="Fragment trajectory catalogue",
-        version=MODEL_VERSION,
-        description=DESCRIPTION,
+        version=openapi_doc.document_version(),
+        description=DESCRIPTION + f"\nModel version (part of every input hash): `{MODEL_VERSION}`.\n",
+        generate_unique_id_function=openapi_doc.operation_id,
         lifespan=lifespan,
         responses={
             401: {"model": errors.ErrorBody, "description": "missing or invalid API key"},
@@ -80,6 +81,7 @@ def create_app(
     app.state.sessions = session_factory(settings.database_url_value)
     app.state.blobs = BlobStore(make_backend(settings.blob_location, settings.s3_endpoint_url))
     errors.install(app)
+    openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
     for router in (system_router, fragments_router, aero_router, ensembles_router):

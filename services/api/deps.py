@@ -10,7 +10,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Request
+from fastapi import Depends, HTTPException, Request, Security
+from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
 from services.api.common import Id
@@ -60,7 +61,16 @@ SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 BlobsDep = Annotated[BlobStore, Depends(get_blobs)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 
-_KEY_HEADER = Header(alias="X-API-Key", description="API key (writes; reads if configured)")
+#: The API-key security scheme of the OpenAPI document (Swagger's Authorize button; generated
+#: clients send the header). ``auto_error=False``: a missing key is answered by ``_check_key``
+#: with the catalogue's 401 body, and reads stay open unless the settings require a key.
+API_KEY_HEADER = APIKeyHeader(
+    name="X-API-Key",
+    scheme_name="APIKeyHeader",
+    description="API key from `fragcat apikey create` (writes; reads if FRAGCAT_REQUIRE_API_KEY_FOR_READS)",
+    auto_error=False,
+)
+_KEY_HEADER = Security(API_KEY_HEADER)
 
 
 def _check_key(session: Session, key: str | None) -> str:
@@ -78,13 +88,13 @@ def _check_key(session: Session, key: str | None) -> str:
     return name
 
 
-def require_write_key(session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER] = None) -> str:
+def require_write_key(session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER]) -> str:
     """Writes always need a valid key; returns the key's name."""
     return _check_key(session, x_api_key)
 
 
 def read_access(
-    settings: SettingsDep, session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER] = None
+    settings: SettingsDep, session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER]
 ) -> str | None:
     """Reads are open unless ``FRAGCAT_REQUIRE_API_KEY_FOR_READS`` is set."""
     if settings.require_api_key_for_reads:

@@ -1,0 +1,138 @@
+"""The OpenAPI document as a contract for generated clients.
+
+``create_app`` uses :func:`operation_id` (the route function's name: ``get_coefficients``,
+``create_ensemble``, ...) and :func:`install` (declare every status an operation can answer
+with the error body, mark the API-key requirement optional on reads when the server leaves
+them open, check that operation ids are unique). The rules below follow from the code that
+answers each status, not from a list kept by hand:
+
+* 404 on every path with an id (the ``FragmentDep``/``EnsembleDep`` lookups, unknown members);
+* 413 on every request with a body (:class:`services.api.limits.BodySizeLimit` runs before
+  routing);
+* 415 on every operation that takes JSON: the ``JsonBody`` dependency
+  (:func:`services.api.deps.require_json`) or the upload's own content-type check answers it;
+* 400 on multipart bodies (Starlette answers a malformed multipart body with 400);
+* 409 on writes (a concurrent change that won a lock race: retry; and the documented conflicts);
+* PNG figures, mesh downloads, CSV and Parquet exports: a declared media type without a schema
+  gets ``{"type": "string", "format": "binary"}`` (``{"type": "string"}`` for ``text/*``), so
+  generators return bytes instead of dropping the response;
+* 422 and 503 everywhere (bad input; database unavailable), 401 where a key is checked.
+
+``tests/client/test_generated_client.py`` generates a client with openapi-python-client from a
+running server's ``/openapi.json``, installs it and runs a workflow with it.
+"""
+
+from __future__ import annotations
+
+from importlib import metadata
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
+
+ERROR_REF = {"$ref": "#/components/schemas/ErrorBody"}
+SCHEME = "APIKeyHeader"
+_WRITES = ("post", "put", "patch", "delete")
+_DESCRIPTIONS = {
+    400: "malformed request body (e.g. a broken multipart encoding)",
+    401: "missing or invalid API key",
+    404: "unknown id",
+    409: "conflict (the resource is referenced or not ready, or a concurrent change won: retry)",
+    413: "request body over FRAGCAT_MAX_UPLOAD_BYTES",
+    415: "unsupported content type",
+    422: "bad input, with the reason",
+    503: "database unavailable; retry later",
+}
+
+
+def document_version() -> str:
+    """The PEP 440 version of the API document: the installed package's version.
+
+    (The model version that goes into input hashes, ``fragmodel-X+catalog1``, is not PEP 440 and
+    stays in ``GET /version`` as ``model_version``.)
+    """
+    try:
+        return metadata.version("fragment-catalogue")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from an uninstalled tree
+        return "0.0.0"
+
+
+def operation_id(route: APIRoute) -> str:
+    """Short stable operation id: the route function's name (``get_coefficients``)."""
+    return route.name
+
+
+def _media_schema(media: str) -> dict:
+    """The schema of a non-JSON body: text for ``text/*``, binary (bytes) otherwise."""
+    if media.startswith("text/"):
+        return {"type": "string"}
+    return {"type": "string", "format": "binary"}
+
+
+def _error(status: int) -> dict:
+    return {"description": _DESCRIPTIONS[status], "content": {"application/json": {"schema": ERROR_REF}}}
+
+
+def build(app: FastAPI, reads_need_key: bool) -> dict:
+    """The application's OpenAPI document with the statuses, media types and security fixed up."""
+    doc = get_openapi(
+        title=app.title,
+        version=app.version,
+        description=app.description,
+        routes=app.routes,
+        tags=app.openapi_tags,
+        servers=app.servers,
+    )
+    seen: dict[str, str] = {}
+    for path, ops in doc.get("paths", {}).items():
+        for method, op in ops.items():
+            if method not in ("get", "head", "post", "put", "patch", "delete"):
+                continue
+            oid = op.get("operationId", "")
+            if oid in seen:
+                raise RuntimeError(f"duplicate OpenAPI operation id {oid!r}: {seen[oid]} and {path}")
+            seen[oid] = f"{method.upper()} {path}"
+            statuses = {422, 503}
+            if "{" in path:
+                statuses.add(404)
+            content = (op.get("requestBody") or {}).get("content", {})
+            if method in _WRITES:
+                statuses.add(409)
+            if content or method in ("post", "put", "patch"):
+                statuses.add(413)
+            if "application/json" in content:  # the JsonBody guard (deps.require_json) answers 415
+                statuses.add(415)
+            if "multipart/form-data" in content:
+                statuses.add(400)
+            security = op.get("security")
+            if security:
+                statuses.add(401)
+                if method in ("get", "head") and not reads_need_key:
+                    op["security"] = [{}, *security]  # optional: reads are open on this server
+            responses = op.setdefault("responses", {})
+            for status, response in responses.items():
+                if status.startswith("2"):
+                    for media, body in response.get("content", {}).items():
+                        if not body.get("schema") and media != "application/json":
+                            body["schema"] = _media_schema(media)
+            for status in sorted(statuses):
+                existing = responses.get(str(status))
+                if existing is None:
+                    responses[str(status)] = _error(status)
+                elif "content" not in existing:
+                    existing["content"] = {"application/json": {"schema": ERROR_REF}}
+            if not security:
+                responses.pop("401", None)
+    doc.setdefault("components", {}).setdefault("schemas", {})
+    return doc
+
+
+def install(app: FastAPI, reads_need_key: bool) -> None:
+    """Replace ``app.openapi`` with :func:`build` (computed once, then cached)."""
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            app.openapi_schema = build(app, reads_need_key)
+        return app.openapi_schema
+
+    app.openapi = openapi
