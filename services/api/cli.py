@@ -36,7 +36,8 @@ def _settings():
         first = exc.errors()[0]
         loc = ".".join(str(x) for x in first.get("loc", ()))
         where = f"setting FRAGCAT_{loc.upper()}" if loc else "settings"
-        raise UserError(f"bad {where}: {first.get('msg')}") from None
+        msg = str(first.get("msg", "")).removeprefix("Value error, ")
+        raise UserError(f"bad {where}: {msg}") from None
 
 
 def _alembic_ini() -> Path:
@@ -81,8 +82,10 @@ def cmd_serve(args) -> int:
     import uvicorn
 
     from services.api.app import create_app
+    from services.catalog.jobs.runner import make_runner
 
     settings = _settings()
+    runner = make_runner(settings)  # an unavailable runner is refused (one line) before "serving on"
     if settings.is_sqlite:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         upgrade(settings.database_url_value)
@@ -93,7 +96,7 @@ def cmd_serve(args) -> int:
         f"{settings.job_executor} workers); OpenAPI at /docs",
         file=sys.stderr,
     )
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level)
+    uvicorn.run(create_app(settings, runner=runner), host=args.host, port=args.port, log_level=args.log_level)
     return 0
 
 

@@ -24,9 +24,11 @@ class Settings(BaseSettings):
     Attributes
     ----------
     data_dir : directory for the embedded defaults (SQLite file, blobs)
-    database_url : SQLAlchemy URL; ``postgresql+psycopg://user@host:5432/db`` for PostgreSQL,
+    database_url : SQLAlchemy URL; ``postgresql+psycopg://user@host:5432/db`` for PostgreSQL
+        (``postgresql://`` is read as psycopg 3 too),
         default ``sqlite:///<data_dir>/catalog.sqlite3`` (embedded)
     blob_dir : local directory of content-addressed blobs, or an ``s3://bucket/prefix`` URL
+        (must be absolute with a non-SQLite database: refused otherwise)
         (needs boto3; endpoint from ``s3_endpoint_url``); default ``<data_dir>/blobs``
     broker_url : message broker for the Celery runner (next issue); unused by the local runner
     job_runner : ``local`` (in-process pool) or ``celery`` (next issue)
@@ -82,12 +84,35 @@ class Settings(BaseSettings):
             raise ValueError("production mode refuses development defaults: " + "; ".join(problems))
         return self
 
+    @model_validator(mode="after")
+    def _check_database_and_blobs(self) -> Settings:
+        url = self.database_url_value
+        scheme = url.split(":", 1)[0].lower()
+        driver = scheme.partition("+")[2]
+        if scheme.startswith("postgresql") and driver and driver != "psycopg":
+            import importlib.util
+
+            if importlib.util.find_spec(driver) is None:
+                raise ValueError(
+                    f"FRAGCAT_DATABASE_URL names the driver {driver!r}, which is not installed; write "
+                    "postgresql://... or postgresql+psycopg://... (psycopg 3, installed with the service)"
+                )
+        location = self.blob_location
+        if not self.is_sqlite and "://" not in location and not Path(location).is_absolute():
+            raise ValueError(
+                f"FRAGCAT_BLOB_DIR must be an absolute directory (or an s3:// URL) with a "
+                f"non-SQLite database, so that every API and worker process finds the same blobs "
+                f"whatever directory it starts in; got {location!r}"
+                + ("" if self.blob_dir else " (the default under FRAGCAT_DATA_DIR)")
+            )
+        return self
+
     # ---------------------------------------------------------------- derived values
     @property
     def database_url_value(self) -> str:
         """The database URL as a plain string (the default SQLite file when unset)."""
         if self.database_url is not None:
-            return self.database_url.get_secret_value()
+            return normalize_database_url(self.database_url.get_secret_value())
         return f"sqlite:///{(self.data_dir / 'catalog.sqlite3').as_posix()}"
 
     @property
@@ -98,6 +123,15 @@ class Settings(BaseSettings):
     def blob_location(self) -> str:
         """Blob directory or object-store URL (default ``<data_dir>/blobs``)."""
         return self.blob_dir if self.blob_dir else str(self.data_dir / "blobs")
+
+
+def normalize_database_url(url: str) -> str:
+    """``postgresql://`` and ``postgres://`` (the spellings most people write, which SQLAlchemy
+    maps to psycopg2, not installed) become ``postgresql+psycopg://`` (psycopg 3)."""
+    for prefix in ("postgresql://", "postgres://"):
+        if url.startswith(prefix):
+            return "postgresql+psycopg://" + url[len(prefix) :]
+    return url
 
 
 @functools.lru_cache(maxsize=1)
