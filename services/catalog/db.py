@@ -97,10 +97,38 @@ def make_engine(url: str) -> Engine:
             conn.exec_driver_sql("BEGIN IMMEDIATE")
 
         return engine
+    o = _options
     connect_args = {}
     if url.startswith("postgresql"):
-        connect_args = {"connect_timeout": 3, "options": "-c statement_timeout=120000 -c lock_timeout=30000"}
-    return create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=5, connect_args=connect_args)
+        connect_args = {
+            "connect_timeout": 3,
+            "options": (
+                f"-c statement_timeout={o['statement_timeout_ms']} -c lock_timeout={o['lock_timeout_ms']}"
+            ),
+        }
+    return create_engine(
+        url,
+        pool_pre_ping=True,
+        pool_size=o["pool_size"],
+        max_overflow=o["max_overflow"],
+        connect_args=connect_args,
+    )
+
+
+#: pool and timeout options of engines made from now on (:func:`configure_engines`)
+_options = {"pool_size": 5, "max_overflow": 5, "lock_timeout_ms": 30_000, "statement_timeout_ms": 120_000}
+
+
+def configure_engines(settings) -> None:
+    """Take the pool size and the PostgreSQL timeouts from ``settings`` (a ``Settings``) for the
+    engines made after this call (each API process, worker child and pool process calls it once
+    at start; a prefork child holds its own small pool)."""
+    _options.update(
+        pool_size=settings.db_pool_size,
+        max_overflow=settings.db_max_overflow,
+        lock_timeout_ms=settings.db_lock_timeout_ms,
+        statement_timeout_ms=settings.db_statement_timeout_ms,
+    )
 
 
 def get_engine(url: str) -> Engine:

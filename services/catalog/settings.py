@@ -30,12 +30,28 @@ class Settings(BaseSettings):
     blob_dir : local directory of content-addressed blobs, or an ``s3://bucket/prefix`` URL
         (must be absolute with a non-SQLite database: refused otherwise)
         (needs boto3; endpoint from ``s3_endpoint_url``); default ``<data_dir>/blobs``
-    broker_url : message broker for the Celery runner (next issue); unused by the local runner
-    job_runner : ``local`` (in-process pool) or ``celery`` (next issue)
+    broker_url : message broker of the Celery runner, ``redis://host:6379/0``; unused by the local
+        runner
+    job_runner : ``local`` (in-process pool, the embedded default) or ``celery`` (the API only
+        enqueues; ``fragcat worker`` processes execute; needs PostgreSQL and ``broker_url``)
     job_executor : ``process`` (default, CPU-bound work in child processes) or ``thread``
     job_workers : size of the local pool
-    job_lease_s : seconds a claimed job stays owned without a heartbeat before it may be re-claimed
+    job_lease_s : seconds a claimed job stays owned without a heartbeat before it may be re-claimed;
+        heartbeats come every third of it (default 30 s: a dead remote worker's job is picked up
+        one lease after its last heartbeat)
     job_max_attempts : claims after which a job is marked failed instead of retried
+    job_retry_base_s, job_retry_cap_s : exponential backoff of a transient failure, seconds
+        (``base * 2**(attempt-1)``, at most ``cap``, times a jitter in [0.5, 1.5))
+    job_resend_after_s : a queued job whose last publish is older than this is published again
+        by the reaper (a lost message); never-sent jobs are published at the next sweep
+    job_recycle_after : the local process pool is replaced (not its workers one by one) after this
+        many jobs, so leaky native code cannot accumulate
+    reaper_interval_s : seconds between sweeps of the job table (expired leases, unsent jobs)
+    db_pool_size, db_max_overflow : SQLAlchemy pool per process (a prefork worker child holds one)
+    db_lock_timeout_ms, db_statement_timeout_ms : PostgreSQL lock and statement timeouts
+    worker_task_soft_time_limit_s, worker_task_time_limit_s : Celery soft/hard limits of one job
+    broker_visibility_timeout_s : Redis redelivers an unacknowledged message after this (longer
+        than the longest task plus any retry countdown)
     require_api_key_for_reads : if true, GET endpoints need ``X-API-Key`` too (writes always do)
     max_upload_bytes : largest accepted request body (mesh or CSV upload), bytes; default 50 MB
     max_json_bytes : largest accepted JSON request body, bytes; default 1 MiB (JSON bodies are
@@ -59,9 +75,20 @@ class Settings(BaseSettings):
     job_runner: Literal["local", "celery"] = "local"
     job_executor: Literal["process", "thread"] = "process"
     job_workers: int = Field(default=2, ge=1, le=256)
-    job_lease_s: float = Field(default=120.0, gt=0)
+    job_lease_s: float = Field(default=30.0, gt=0)
     job_max_attempts: int = Field(default=3, ge=1)
-    reaper_interval_s: float = Field(default=30.0, gt=0)
+    job_retry_base_s: float = Field(default=2.0, ge=0)
+    job_retry_cap_s: float = Field(default=300.0, ge=0)
+    job_resend_after_s: float = Field(default=900.0, gt=0)
+    job_recycle_after: int = Field(default=1000, ge=1)
+    reaper_interval_s: float = Field(default=5.0, gt=0)
+    db_pool_size: int = Field(default=5, ge=1)
+    db_max_overflow: int = Field(default=5, ge=0)
+    db_lock_timeout_ms: int = Field(default=30_000, ge=0)
+    db_statement_timeout_ms: int = Field(default=120_000, ge=0)
+    worker_task_soft_time_limit_s: float = Field(default=3000.0, gt=0)
+    worker_task_time_limit_s: float = Field(default=3300.0, gt=0)
+    broker_visibility_timeout_s: float = Field(default=7200.0, gt=0)
     require_api_key_for_reads: bool = False
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
     max_json_bytes: int = Field(default=1024 * 1024, gt=0)
@@ -104,6 +131,22 @@ class Settings(BaseSettings):
                 f"non-SQLite database, so that every API and worker process finds the same blobs "
                 f"whatever directory it starts in; got {location!r}"
                 + ("" if self.blob_dir else " (the default under FRAGCAT_DATA_DIR)")
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _check_job_limits(self) -> Settings:
+        if not (
+            self.worker_task_soft_time_limit_s
+            < self.worker_task_time_limit_s
+            < self.broker_visibility_timeout_s - self.job_retry_cap_s
+        ):
+            raise ValueError(
+                "job time limits must satisfy FRAGCAT_WORKER_TASK_SOFT_TIME_LIMIT_S < "
+                "FRAGCAT_WORKER_TASK_TIME_LIMIT_S < FRAGCAT_BROKER_VISIBILITY_TIMEOUT_S - "
+                "FRAGCAT_JOB_RETRY_CAP_S (a task must end, and any retry countdown pass, before Redis "
+                f"redelivers its message); got {self.worker_task_soft_time_limit_s}, "
+                f"{self.worker_task_time_limit_s}, {self.broker_visibility_timeout_s} - {self.job_retry_cap_s}"
             )
         return self
 

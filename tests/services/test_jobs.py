@@ -16,9 +16,9 @@ from services.catalog.ensembles import service as ensembles
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
 from services.catalog.jobs import service as jobs
+from services.catalog.jobs.context import JobContext, LeaseLost
 from services.catalog.jobs.models import Job
 from services.catalog.jobs.runner import LocalJobRunner
-from services.catalog.jobs.tasks import JobContext, LeaseLost
 from services.catalog.settings import Settings
 from tests.services.conftest import alembic_config, create_database, drop_database
 

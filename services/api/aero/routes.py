@@ -82,8 +82,8 @@ def _optional_positive(form, key: str) -> float | None:
 def submit_after_commit(session, background: BackgroundTasks, runner, job_ids: list[int]) -> None:
     """Commit now, then hand the jobs to the runner (never enqueue work the database may not keep)."""
     session.commit()
-    for job_id in job_ids:
-        background.add_task(runner.submit, job_id)
+    if job_ids:  # one publish (and one submitted_at update) for the whole batch
+        background.add_task(runner.submit, list(job_ids))
 
 
 @router.post(

@@ -14,13 +14,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import time
-from datetime import datetime
 
 import numpy as np
-from sqlalchemy import and_, func, select, update
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy import and_, func, select
 from sqlalchemy.orm import Session
 
 from services.catalog.aero import service as aero
@@ -33,8 +29,6 @@ from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment
 from services.catalog.hashing import input_hash
 from services.catalog.jobs import service as jobs
-from services.catalog.jobs import tasks
-from services.catalog.jobs.models import Job
 
 INSERT_ROWS = 500  # members per INSERT statement (~25 parameters each)
 SUMMARY_REFRESH_S = 5.0  # refresh the statistics at most this often while batches land (and at the end)
@@ -538,72 +532,6 @@ def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> l
     return out
 
 
-def run_batch(ctx: tasks.JobContext) -> list[int]:
-    from fragmodel.ensemble.run import run_members
-
-    p = ctx.payload
-    with ctx.sessions() as session:
-        ensemble = session.get(Ensemble, ctx.ensemble_id)
-        if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
-        spec = _science(session=session, blobs=ctx.blobs, ensemble=ensemble)
-    with ctx.sessions.begin() as session:
-        session.execute(
-            update(Ensemble)
-            .where(Ensemble.id == ctx.ensemble_id, Ensemble.status == "queued")
-            .values(status="running", started_at=utcnow())
-        )
-    t0 = time.perf_counter()
-    results = run_members(spec, indices=np.arange(p["start"], p["stop"]), workers=1, progress=False)
-    wall = time.perf_counter() - t0
-    with ctx.sessions.begin() as session:
-        shas: list[str | None] = [None] * len(results)
-        if results.histories is not None:
-            shas = [
-                ctx.blobs.put_arrays(session=session, arrays={k: np.asarray(v) for k, v in h.items()})
-                for h in results.histories
-            ]
-        ensemble = session.scalar(select(Ensemble).where(Ensemble.id == ctx.ensemble_id).with_for_update())
-        if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
-        values = _member_rows(ensemble.id, results, shas)
-        insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-        inserted = []
-        for k in range(0, len(values), INSERT_ROWS):  # stay far below the 65535 bind-parameter limit
-            inserted += session.execute(
-                insert(TrajectoryMember)
-                .values(values[k : k + INSERT_ROWS])
-                .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
-                .returning(TrajectoryMember.member_index)
-            ).all()
-        ctx.finish(session)
-        ensemble.n_done = ensemble.n_done + len(inserted)
-        ensemble.compute_time_s = (ensemble.compute_time_s or 0.0) + wall
-        finished = ensemble.n_done >= ensemble.n_requested
-        last = (ensemble.summary or {}).get("refreshed_at")
-        stale = last is None or (utcnow() - datetime.fromisoformat(last)).total_seconds() > SUMMARY_REFRESH_S
-        if finished or stale:
-            refresh_summary(session=session, ensemble=ensemble)
-        if finished:
-            ensemble.status = "done"
-            ensemble.finished_at = utcnow()
-    return []
-
-
-def on_failed(session: Session, job: Job) -> None:
-    session.execute(
-        update(Ensemble)
-        .where(Ensemble.id == job.ensemble_id)
-        .values(
-            status="failed",
-            error=f"job {job.id} (members {job.payload.get('start')}-"
-            f"{job.payload.get('stop')}) failed: {job.error}",
-            finished_at=utcnow(),
-        )
-    )
-
-
-tasks.register("ensemble_batch", run_batch, on_failed)
 
 
 # ------------------------------------------------------------------------------ figures

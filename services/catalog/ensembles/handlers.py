@@ -1,0 +1,95 @@
+"""Job bodies of the ensembles domain: one ``ensemble_batch`` job flies a range of members.
+
+A batch computes outside any transaction, then inserts its members with ``ON CONFLICT
+(ensemble_id, member_index) DO NOTHING``, bumps ``n_done`` by the rows actually inserted,
+refreshes the summary when due and marks its job done (fenced by the attempt number), all in
+ONE transaction that holds the ensemble row's lock.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import datetime
+
+import numpy as np
+from sqlalchemy import select, update
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+from sqlalchemy.orm import Session
+
+from services.catalog.db import utcnow
+from services.catalog.ensembles.models import Ensemble, TrajectoryMember
+from services.catalog.ensembles.service import (
+    INSERT_ROWS,
+    SUMMARY_REFRESH_S,
+    _member_rows,
+    _science,
+    refresh_summary,
+)
+from services.catalog.jobs.context import JobContext
+from services.catalog.jobs.models import Job
+
+
+def run_batch(ctx: JobContext) -> list[int]:
+    from fragmodel.ensemble.run import run_members
+
+    p = ctx.payload
+    with ctx.sessions() as session:
+        ensemble = session.get(Ensemble, ctx.ensemble_id)
+        if ensemble is None:
+            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
+        spec = _science(session=session, blobs=ctx.blobs, ensemble=ensemble)
+    with ctx.sessions.begin() as session:
+        session.execute(
+            update(Ensemble)
+            .where(Ensemble.id == ctx.ensemble_id, Ensemble.status == "queued")
+            .values(status="running", started_at=utcnow())
+        )
+    t0 = time.perf_counter()
+    results = run_members(spec, indices=np.arange(p["start"], p["stop"]), workers=1, progress=False)
+    wall = time.perf_counter() - t0
+    with ctx.sessions.begin() as session:
+        shas: list[str | None] = [None] * len(results)
+        if results.histories is not None:
+            shas = [
+                ctx.blobs.put_arrays(session=session, arrays={k: np.asarray(v) for k, v in h.items()})
+                for h in results.histories
+            ]
+        ensemble = session.scalar(select(Ensemble).where(Ensemble.id == ctx.ensemble_id).with_for_update())
+        if ensemble is None:
+            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
+        values = _member_rows(ensemble.id, results, shas)
+        insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
+        inserted = []
+        for k in range(0, len(values), INSERT_ROWS):  # stay far below the 65535 bind-parameter limit
+            inserted += session.execute(
+                insert(TrajectoryMember)
+                .values(values[k : k + INSERT_ROWS])
+                .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
+                .returning(TrajectoryMember.member_index)
+            ).all()
+        ctx.finish(session)
+        ensemble.n_done = ensemble.n_done + len(inserted)
+        ensemble.compute_time_s = (ensemble.compute_time_s or 0.0) + wall
+        finished = ensemble.n_done >= ensemble.n_requested
+        last = (ensemble.summary or {}).get("refreshed_at")
+        stale = last is None or (utcnow() - datetime.fromisoformat(last)).total_seconds() > SUMMARY_REFRESH_S
+        if finished or stale:
+            refresh_summary(session=session, ensemble=ensemble)
+        if finished:
+            ensemble.status = "done"
+            ensemble.finished_at = utcnow()
+    return []
+
+
+def on_failed(session: Session, job: Job) -> None:
+    session.execute(
+        update(Ensemble)
+        .where(Ensemble.id == job.ensemble_id)
+        .values(
+            status="failed",
+            error=f"job {job.id} (members {job.payload.get('start')}-"
+            f"{job.payload.get('stop')}) failed: {job.error}",
+            finished_at=utcnow(),
+        )
+    )

@@ -1,0 +1,42 @@
+"""What a job handler is handed (``JobContext``) and the error it raises when fenced out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from services.catalog.blobs.store import BlobStore
+from services.catalog.jobs import service as jobs
+from services.catalog.settings import Settings
+
+
+class LeaseLost(Exception):
+    """This worker no longer owns the job (its lease expired and another worker claimed it)."""
+
+
+@dataclass
+class JobContext:
+    """The job's row values, its attempt (the fencing token) and the stores a handler uses.
+
+    A handler computes outside any transaction, then writes its results and calls
+    :meth:`finish` in ONE transaction: if another worker re-claimed the job meanwhile, ``finish``
+    raises :class:`LeaseLost` and the transaction (with the results) rolls back.
+    """
+
+    job_id: int
+    kind: str
+    payload: dict
+    attempt: int
+    aero_database_id: int | None
+    ensemble_id: int | None
+    sessions: sessionmaker[Session]
+    blobs: BlobStore
+    settings: Settings
+
+    def finish(self, session: Session, result_sha256: str | None = None) -> None:
+        """Mark the job done inside the handler's result transaction, or raise LeaseLost."""
+        if not jobs.finish(
+            session=session, job_id=self.job_id, attempt=self.attempt, result_sha256=result_sha256
+        ):
+            raise LeaseLost(f"job {self.job_id} attempt {self.attempt} lost its lease")
