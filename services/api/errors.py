@@ -1,8 +1,10 @@
 """One JSON error body for every failure: ``{"error": {"code", "message", "field"?, "details"?}}``.
 
-Status codes: 401 missing/invalid API key, 404 unknown id, 409 conflict, 413 upload over
-``FRAGCAT_MAX_UPLOAD_BYTES``, 422 bad input with its reason, 501 a capability the installed
-science code lacks, 503 database unavailable. Bad input never produces a 500.
+Status codes: 400 a JSON body nested too deeply, 401 missing/invalid API key, 404 unknown id,
+409 conflict, 413 upload over ``FRAGCAT_MAX_UPLOAD_BYTES`` (JSON over ``FRAGCAT_MAX_JSON_BYTES``),
+422 bad input with its reason, 501 a capability the installed science code lacks, 503 database
+unavailable or a stored blob missing from the blob store (``blob_missing``). Bad input never
+produces a 500.
 """
 
 from __future__ import annotations
@@ -83,6 +85,36 @@ def _validation_message(errors: list[dict]) -> str:
     return "; ".join(parts) + more
 
 
+_reported_blobs: set[tuple[str, str]] = set()
+_REPORTED_MAX = 10_000
+
+
+def blob_missing_response(exc: BlobNotFound) -> JSONResponse:
+    """503 ``blob_missing``: the catalogue records a blob the configured store does not have.
+
+    A server fault (the store is the wrong one, e.g. a relative FRAGCAT_BLOB_DIR resolved from
+    another directory, or files were lost), said once in the log per blob (not on every request)
+    and plainly to the client, with the blob and the location the server looked in.
+    """
+    key = (exc.location, exc.sha256)
+    if key not in _reported_blobs:
+        if len(_reported_blobs) < _REPORTED_MAX:
+            _reported_blobs.add(key)
+        log.error(
+            "blob %s is recorded in the catalogue but missing from the blob store %s; check "
+            "FRAGCAT_BLOB_DIR (further requests for this blob are not logged again)",
+            exc.sha256,
+            exc.location,
+        )
+    return error_response(
+        503,
+        "blob_missing",
+        f"stored data (blob {exc.sha256}) is missing from the server's blob store at {exc.location}: "
+        "a server fault (FRAGCAT_BLOB_DIR may point at the wrong directory), reported to the operator",
+        details=[{"sha256": exc.sha256, "location": exc.location}],
+    )
+
+
 def install(app: FastAPI) -> None:
     """Register the exception handlers on ``app``."""
 
@@ -117,8 +149,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(BlobNotFound)
     async def _blob_missing(_request: Request, exc: BlobNotFound):
-        log.error("%s", exc)
-        return error_response(500, "blob_missing", f"stored data is missing from the blob store: {exc}")
+        return blob_missing_response(exc)
 
     @app.exception_handler(Exception)
     async def _internal(_request: Request, exc: Exception):

@@ -9,6 +9,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import text
 
+from services.catalog.blobs.store import BlobNotFound
 from services.catalog.hashing import MODEL_VERSION
 
 router = APIRouter(tags=["system"])
@@ -31,7 +32,10 @@ class Version(BaseModel):
 
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
 def health(request: Request):
-    """200 when the database, the blob store and the job runner all answer; 503 (same body) if not."""
+    """200 when the database, the blob store and the job runner all answer; 503 (same body) if not.
+
+    The blob store must also hold the newest and oldest blob the catalogue records (a store
+    started from the wrong directory is empty: it answers, but every read would fail)."""
     state = request.app.state
     db = {"ok": True}
     try:
@@ -39,11 +43,21 @@ def health(request: Request):
             session.execute(text("SELECT 1"))
     except Exception as exc:  # any failure means "not reachable" here
         db = {"ok": False, "error": type(exc).__name__}
-    blob = {"ok": True}
+    blob = {"ok": True, "location": getattr(state.blobs.backend, "location", None)}
     try:
         state.blobs.backend.check()
+        if db["ok"]:  # is this the store the catalogue was written to? (a known blob is readable)
+            with state.sessions() as session:
+                blob.update(state.blobs.check_known(session=session))
+    except BlobNotFound as exc:
+        blob = {
+            "ok": False,
+            "location": exc.location,
+            "error": f"blob {exc.sha256} recorded in the catalogue is missing from {exc.location} "
+            "(FRAGCAT_BLOB_DIR points at the wrong directory?)",
+        }
     except Exception as exc:
-        blob = {"ok": False, "error": str(exc)[:200]}
+        blob = {"ok": False, "location": blob["location"], "error": str(exc)[:200]}
     runner = state.runner.health()
     ok = db["ok"] and blob["ok"] and runner.get("ok", False)
     body = Health(status="ok" if ok else "degraded", database=db, blob_store=blob, job_runner=runner)

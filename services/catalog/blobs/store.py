@@ -30,7 +30,19 @@ NPZ_MEDIA_TYPE = "application/x-npz"
 
 
 class BlobNotFound(LookupError):
-    """A blob row exists (or was asked for) but its bytes are missing from the store."""
+    """A blob row exists (or was asked for) but its bytes are missing from the store.
+
+    A server fault, not bad input: the catalogue says the blob exists, so the store the server is
+    configured with (``location``) is the wrong one or lost files. ``sha256`` names the blob.
+    """
+
+    def __init__(self, sha256: str, location: str) -> None:
+        super().__init__(f"blob {sha256} is missing from {location}")
+        self.sha256 = sha256
+        self.location = location
+
+    def __reduce__(self):  # picklable across the process pool
+        return (type(self), (self.sha256, self.location))
 
 
 class BlobBackend(Protocol):
@@ -38,6 +50,9 @@ class BlobBackend(Protocol):
     def get(self, sha256: str) -> bytes: ...
     def exists(self, sha256: str) -> bool: ...
     def check(self) -> None: ...
+    def probe(self, sha256: str) -> None: ...
+    @property
+    def location(self) -> str: ...
 
 
 class LocalBlobBackend:
@@ -45,6 +60,11 @@ class LocalBlobBackend:
 
     def __init__(self, root: str | os.PathLike) -> None:
         self.root = Path(root)
+
+    @property
+    def location(self) -> str:
+        """The directory as an absolute path (what an operator must compare with FRAGCAT_BLOB_DIR)."""
+        return str(self.root.resolve())
 
     def path(self, sha256: str) -> Path:
         return self.root / sha256[:2] / sha256[2:]
@@ -69,10 +89,18 @@ class LocalBlobBackend:
         try:
             return self.path(sha256).read_bytes()
         except FileNotFoundError:
-            raise BlobNotFound(f"blob {sha256} is missing from {self.root}") from None
+            raise BlobNotFound(sha256, self.location) from None
 
     def exists(self, sha256: str) -> bool:
         return self.path(sha256).exists()
+
+    def probe(self, sha256: str) -> None:
+        """Raise BlobNotFound unless the blob's file exists and its first byte can be read."""
+        try:
+            with open(self.path(sha256), "rb") as fh:
+                fh.read(1)
+        except FileNotFoundError:
+            raise BlobNotFound(sha256, self.location) from None
 
     def check(self) -> None:
         """Raise OSError unless the directory is writable."""
@@ -99,6 +127,10 @@ class S3BlobBackend:
         self.prefix = prefix.strip("/")
         self.client = boto3.client("s3", endpoint_url=endpoint_url)
 
+    @property
+    def location(self) -> str:
+        return f"s3://{self.bucket}/{self.prefix}"
+
     def key(self, sha256: str) -> str:
         name = f"{sha256[:2]}/{sha256[2:]}"
         return f"{self.prefix}/{name}" if self.prefix else name
@@ -111,7 +143,7 @@ class S3BlobBackend:
         try:
             return self.client.get_object(Bucket=self.bucket, Key=self.key(sha256))["Body"].read()
         except self.client.exceptions.NoSuchKey:
-            raise BlobNotFound(f"blob {sha256} is missing from s3://{self.bucket}/{self.prefix}") from None
+            raise BlobNotFound(sha256, self.location) from None
 
     def exists(self, sha256: str) -> bool:
         try:
@@ -122,6 +154,10 @@ class S3BlobBackend:
 
     def check(self) -> None:
         self.client.head_bucket(Bucket=self.bucket)
+
+    def probe(self, sha256: str) -> None:
+        if not self.exists(sha256):
+            raise BlobNotFound(sha256, self.location)
 
 
 def make_backend(location: str, endpoint_url: str | None = None) -> BlobBackend:
@@ -153,6 +189,19 @@ class BlobStore:
 
     def row(self, *, session: Session, sha256: str) -> Blob | None:
         return session.scalar(select(Blob).where(Blob.sha256 == sha256))
+
+    def check_known(self, *, session: Session) -> dict:
+        """Is the store the one the catalogue was written to? Reads the newest and the oldest blob
+        the ``blobs`` table records (a relative or wrong FRAGCAT_BLOB_DIR has neither); raises
+        BlobNotFound naming the first one missing. Returns what was checked."""
+        newest = session.scalar(select(Blob.sha256).order_by(Blob.created_at.desc(), Blob.sha256).limit(1))
+        if newest is None:
+            return {"known_blobs_checked": 0}
+        oldest = session.scalar(select(Blob.sha256).order_by(Blob.created_at.asc(), Blob.sha256).limit(1))
+        shas = [newest] if oldest == newest else [newest, oldest]
+        for sha in shas:
+            self.backend.probe(sha)
+        return {"known_blobs_checked": len(shas)}
 
     # Arrays: one .npz per blob, the database keeps only what is queried.
     def put_arrays(self, *, session: Session, arrays: dict[str, np.ndarray]) -> str:
