@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MemberResults", "SCALAR_COLUMNS", "VECTOR_COLUMNS", "STATION_COLUMNS"]
+__all__ = ["MemberResults", "SCALAR_COLUMNS", "VECTOR_COLUMNS", "STATION_COLUMNS", "MEMBER_COLUMNS",
+           "flat_column_names"]
 
 #: Per-member scalar columns (besides ``member_index`` and ``case``).
 SCALAR_COLUMNS = (
@@ -33,6 +34,10 @@ VECTOR_COLUMNS = {
 #: Per-member, per-station columns.
 STATION_COLUMNS = ("station_drift_m", "station_speed_m_s", "station_angular_speed_rad_s",
                    "station_time_s")
+#: Every column of a member, in file order: THE list. :func:`fragmodel.ensemble.run.run_members`
+#: fills them, the writers follow this order, and the catalogue's member export builds exactly
+#: these from its stored rows (a column added here that the catalogue does not store fails there).
+MEMBER_COLUMNS = ("member_index", "case", *SCALAR_COLUMNS, *VECTOR_COLUMNS, *STATION_COLUMNS)
 _SUFFIX = {3: ("x", "y", "z"), 4: ("w", "x", "y", "z")}
 #: Column suffixes other than the axis names.
 _NAMED_SUFFIX = {"tumbling_alignment": ("max_axis", "mid_axis", "min_axis")}
@@ -40,6 +45,20 @@ _NAMED_SUFFIX = {"tumbling_alignment": ("max_axis", "mid_axis", "min_axis")}
 
 def _suffixes(name: str) -> tuple:
     return _NAMED_SUFFIX.get(name, _SUFFIX[VECTOR_COLUMNS[name]])
+
+
+def flat_column_names(stations_m=()) -> list[str]:
+    """The file column names of :data:`MEMBER_COLUMNS` for drift stations ``stations_m`` (m):
+    vectors spread over ``_x, _y, _z`` (or their named suffixes), stations as ``name@20m``."""
+    out = []
+    for name in MEMBER_COLUMNS:
+        if name in VECTOR_COLUMNS:
+            out += [f"{name}_{s}" for s in _suffixes(name)]
+        elif name in STATION_COLUMNS:
+            out += [f"{name}@{float(x):g}m" for x in np.asarray(stations_m, dtype=float).reshape(-1)]
+        else:
+            out.append(name)
+    return out
 
 
 @dataclass
@@ -129,10 +148,13 @@ class MemberResults:
 
     # ------------------------------------------------------------------ export
     def flat_columns(self) -> dict:
-        """Column name -> (n,) array with vectors and stations spread over named columns."""
+        """Column name -> (n,) array with vectors and stations spread over named columns, in the
+        order of :data:`MEMBER_COLUMNS` (then any extra columns, e.g. ``analysis``)."""
         out: dict = {}
-        for name, a in self.columns.items():
-            a = np.asarray(a)
+        order = [k for k in MEMBER_COLUMNS if k in self.columns]
+        order += [k for k in self.columns if k not in MEMBER_COLUMNS]
+        for name in order:
+            a = np.asarray(self.columns[name])
             if name in VECTOR_COLUMNS:
                 for j, s in enumerate(_suffixes(name)):
                     out[f"{name}_{s}"] = a[:, j]

@@ -61,6 +61,11 @@ class AeroDatabasePublic(BaseModel):
     cd_min: float | None
     cd_max: float | None
     parameters: dict
+    warnings: list[dict] = Field(
+        default_factory=list,
+        description="what a user of the table should know, counted per kind [{kind, count, message, ...}]: "
+        "subsonic_extrapolated, pole_rows_averaged, moments_transferred",
+    )
     input_hash: str
     created_at: datetime
     finished_at: datetime | None
@@ -99,6 +104,7 @@ class AeroDatabasePublic(BaseModel):
             cd_min=row.cd_min,
             cd_max=row.cd_max,
             parameters=params,
+            warnings=row.warnings or [],
             input_hash=row.input_hash,
             created_at=row.created_at,
             finished_at=row.finished_at,

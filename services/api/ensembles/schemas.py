@@ -69,6 +69,13 @@ class EnsemblePublic(BaseModel):
     final_angular_speed_p50_rad_s: float | None
     final_angular_speed_p95_rad_s: float | None
     summary: dict | None = Field(description="statistics of the stored members (fragmodel.ensemble.stats)")
+    warnings: list[dict] = Field(
+        default_factory=list,
+        description="science warnings counted per kind, [{kind, count, message, ...}]: mach_clamped "
+        "(members, and load evaluations, outside the table's Mach range), members_failed, max_steps, "
+        "station_not_reached, stop_distance_not_reached, tumbling_not_classified, and the table's own "
+        "(source: aero_database); empty when there is nothing to say",
+    )
     spec: dict
     input_hash: str
     url: str
@@ -98,6 +105,7 @@ class EnsemblePublic(BaseModel):
             final_angular_speed_p50_rad_s=row.final_angular_speed_p50_rad_s,
             final_angular_speed_p95_rad_s=row.final_angular_speed_p95_rad_s,
             summary=row.summary,
+            warnings=row.warnings or [],
             spec={**row.spec, "n": row.n_requested},
             input_hash=row.input_hash,
             url=url,
@@ -123,11 +131,17 @@ class MemberPublic(BaseModel):
     time_s: float
     distance_m: float
     steps: int
+    mach_clamped_evaluations: int = Field(description="load evaluations outside the table's Mach range")
     final_speed_m_s: float
     final_horizontal_speed_m_s: float
     final_angular_speed_rad_s: float
     final_drift_m: float
-    tumbling: str
+    tumbling: str = Field(description="max, min, other, or empty when not classified (no history)")
+    tumbling_alignment_max_axis: float | None = Field(
+        description="mean |cos| of the late-time rotation axis with the largest-inertia principal axis"
+    )
+    tumbling_alignment_mid_axis: float | None
+    tumbling_alignment_min_axis: float | None
     final_x_m: float
     final_y_m: float
     final_z_m: float
@@ -139,6 +153,7 @@ class MemberPublic(BaseModel):
     @classmethod
     def of(cls, row) -> MemberPublic:
         d = {k: getattr(row, k) for k in cls.model_fields if k != "has_history"}
+        d["mach_clamped_evaluations"] = d["mach_clamped_evaluations"] or 0
         return cls(**d, has_history=row.history_sha256 is not None)
 
 

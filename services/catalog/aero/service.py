@@ -212,8 +212,62 @@ def import_csv(
     return add_unless_hashed(session, row, AeroDatabase)
 
 
+def table_warnings(table) -> list[dict]:
+    """What a user of the table should know, from its ``flags``, counted per kind:
+    ``subsonic_extrapolated`` (Mach numbers scaled by the blunt-body drag law instead of computed),
+    ``pole_rows_averaged`` (a file's values along a pole row disagreed and were averaged),
+    ``moments_transferred`` (moments moved from the file's moment centre to the centre of mass)."""
+    flags = table.flags or {}
+    out = []
+    extrapolated = [float(m) for m in flags.get("subsonic_extrapolated_mach", []) or []]
+    if extrapolated:
+        ref = flags.get("subsonic_reference_mach")
+        out.append(
+            {
+                "kind": "subsonic_extrapolated",
+                "count": len(extrapolated),
+                "mach": extrapolated,
+                "message": f"Mach {', '.join(f'{m:g}' for m in extrapolated)} "
+                f"{'is' if len(extrapolated) == 1 else 'are'} below the method's range: scaled from Mach "
+                f"{ref:g} by the empirical blunt-body drag law ({flags.get('subsonic_law', 'subsonic law')}),"
+                " not computed",
+            }
+        )
+    spread = flags.get("pole_rows_averaged_max_spread")
+    if spread:
+        out.append(
+            {
+                "kind": "pole_rows_averaged",
+                "count": 1,
+                "max_spread": float(spread),
+                "message": f"the values given along a pole row (one flow direction, beta = +-90 deg) "
+                f"disagreed by up to {float(spread):.3g} and were averaged",
+            }
+        )
+    moved = flags.get("moments_transferred_from_m")
+    if moved is not None:
+        default = bool(flags.get("moment_center_defaulted"))
+        out.append(
+            {
+                "kind": "moments_transferred",
+                "count": 1,
+                "from_m": [float(x) for x in moved],
+                "to_m": [float(x) for x in table.moment_center_m],
+                "message": "moments were transferred to the fragment's centre of mass "
+                f"{[round(float(x), 9) for x in table.moment_center_m]} m from "
+                + (
+                    "the mesh origin (the CSV has no '# moment_center_m' line, which means the origin)"
+                    if default
+                    else f"the file's moment centre {[round(float(x), 9) for x in moved]} m"
+                ),
+            }
+        )
+    return out
+
+
 def _store_table(*, session: Session, blobs: BlobStore, row: AeroDatabase, table) -> None:
     row.table_sha256 = blobs.put(session=session, data=table.to_npz_bytes(), media_type=TABLE_MEDIA_TYPE)
+    row.warnings = table_warnings(table)
     summary = table.summary(0)
     row.cd_mean, row.cd_min, row.cd_max = (
         float(summary["mean_cd"]),

@@ -33,6 +33,9 @@ from services.catalog.jobs import service as jobs
 INSERT_ROWS = 500  # members per INSERT statement (~25 parameters each)
 SUMMARY_REFRESH_S = 5.0  # refresh the statistics at most this often while batches land (and at the end)
 MEMBER_FILTERS = ("stop_reason", "tumbling")
+#: Values of the member filter ``tumbling`` (``fragmodel.ensemble.tumbling`` classes; unclassified
+#: members, e.g. of an ensemble without histories, have an empty class).
+TUMBLING_FILTER = {"max": "max", "min": "min", "other": "other", "unclassified": ""}
 MEMBER_SORTABLE = (
     "member_index",
     "distance_m",
@@ -315,7 +318,12 @@ def member_conditions(
     if stop_reason is not None:
         cond.append(TrajectoryMember.stop_reason == stop_reason)
     if tumbling is not None:
-        cond.append(TrajectoryMember.tumbling == tumbling)
+        if tumbling not in TUMBLING_FILTER:
+            raise Invalid(
+                f"unknown tumbling class {tumbling!r}; use one of {', '.join(TUMBLING_FILTER)}",
+                field="tumbling",
+            )
+        cond.append(TrajectoryMember.tumbling == TUMBLING_FILTER[tumbling])
     if distance_min_m is not None:
         cond.append(TrajectoryMember.distance_m >= distance_min_m)
     if distance_max_m is not None:
@@ -366,47 +374,74 @@ def stations_of(ensemble: Ensemble) -> list[float]:
     return [float(x) for x in ensemble.spec.get("config", {}).get("drift_stations_m", [])]
 
 
+#: Where each vector column of ``fragmodel.ensemble.results.MEMBER_COLUMNS`` is stored in a
+#: member row: a JSON object and its key, or the row's own columns.
+_STORED_VECTORS = {
+    "initial_position_m": ("initial_state", "position_m"),
+    "initial_velocity_m_s": ("initial_state", "velocity_m_s"),
+    "initial_quaternion": ("initial_state", "quaternion"),
+    "initial_omega_body_rad_s": ("initial_state", "omega_body_rad_s"),
+    "final_position_m": ("final_x_m", "final_y_m", "final_z_m"),
+    "final_velocity_m_s": ("final_state", "velocity_m_s"),
+    "final_quaternion": ("final_state", "quaternion"),
+    "final_omega_body_rad_s": ("final_state", "omega_body_rad_s"),
+    "tumbling_alignment": (
+        "tumbling_alignment_max_axis",
+        "tumbling_alignment_mid_axis",
+        "tumbling_alignment_min_axis",
+    ),
+}
+_STORED_STATIONS = {
+    "station_drift_m": "drift_m",
+    "station_speed_m_s": "speed_m_s",
+    "station_angular_speed_rad_s": "angular_speed_rad_s",
+    "station_time_s": "time_s",
+}
+_INTEGER_COLUMNS = ("member_index", "steps", "mach_clamped_evaluations")
+_TEXT_COLUMNS = ("case", "stop_reason", "tumbling")
+
+
 def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]):
-    """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export)."""
-    from fragmodel.ensemble.results import MemberResults
+    """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export).
+
+    Built column by column from the library's one list, ``MEMBER_COLUMNS``, so the export has
+    every column ``fragmodel study`` writes; a library column this catalogue does not store is a
+    RuntimeError here, not a silently shorter file.
+    """
+    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
 
     n = len(rows)
     k = len(stations_of(ensemble))
 
-    def vec(getter, width):
-        return np.array([getter(r) for r in rows], dtype=float).reshape(n, width)
+    def column(name: str) -> np.ndarray:
+        if name == "case":
+            return np.array([ensemble.spec.get("label", "ensemble")] * n, dtype=object)
+        if name in VECTOR_COLUMNS:
+            where = _STORED_VECTORS[name]
+            if len(where) == 2:
+                values = [getattr(r, where[0])[where[1]] for r in rows]
+            else:
+                values = [[getattr(r, c) for c in where] for r in rows]
+            return np.array(values, dtype=float).reshape(n, VECTOR_COLUMNS[name])
+        if name in STATION_COLUMNS:
+            key = _STORED_STATIONS[name]
+            return np.array([r.stations.get(key, [math.nan] * k) for r in rows], dtype=float).reshape(n, k)
+        values = [getattr(r, name) for r in rows]
+        if name in _INTEGER_COLUMNS:
+            return np.array([0 if v is None else v for v in values], dtype=np.int64)
+        if name in _TEXT_COLUMNS:
+            return np.array(values, dtype=object)
+        return np.array(values, dtype=float)
 
-    def st(name):
-        return np.array([r.stations.get(name, [math.nan] * k) for r in rows], dtype=float).reshape(n, k)
-
-    cols = {
-        "member_index": np.array([r.member_index for r in rows], dtype=np.int64),
-        "case": np.array([ensemble.spec.get("label", "ensemble")] * n, dtype=object),
-        "scale": np.array([r.scale for r in rows], dtype=float),
-        "initial_speed_m_s": np.array([r.initial_speed_m_s for r in rows], dtype=float),
-        "initial_angular_speed_rad_s": np.array([r.initial_angular_speed_rad_s for r in rows], dtype=float),
-        "stop_reason": np.array([r.stop_reason for r in rows], dtype=object),
-        "time_s": np.array([r.time_s for r in rows], dtype=float),
-        "distance_m": np.array([r.distance_m for r in rows], dtype=float),
-        "steps": np.array([r.steps for r in rows], dtype=np.int64),
-        "final_speed_m_s": np.array([r.final_speed_m_s for r in rows], dtype=float),
-        "final_horizontal_speed_m_s": np.array([r.final_horizontal_speed_m_s for r in rows], dtype=float),
-        "final_angular_speed_rad_s": np.array([r.final_angular_speed_rad_s for r in rows], dtype=float),
-        "final_drift_m": np.array([r.final_drift_m for r in rows], dtype=float),
-        "tumbling": np.array([r.tumbling for r in rows], dtype=object),
-        "initial_position_m": vec(lambda r: r.initial_state["position_m"], 3),
-        "initial_velocity_m_s": vec(lambda r: r.initial_state["velocity_m_s"], 3),
-        "initial_quaternion": vec(lambda r: r.initial_state["quaternion"], 4),
-        "initial_omega_body_rad_s": vec(lambda r: r.initial_state["omega_body_rad_s"], 3),
-        "final_position_m": vec(lambda r: [r.final_x_m, r.final_y_m, r.final_z_m], 3),
-        "final_velocity_m_s": vec(lambda r: r.final_state["velocity_m_s"], 3),
-        "final_quaternion": vec(lambda r: r.final_state["quaternion"], 4),
-        "final_omega_body_rad_s": vec(lambda r: r.final_state["omega_body_rad_s"], 3),
-        "station_drift_m": st("drift_m"),
-        "station_speed_m_s": st("speed_m_s"),
-        "station_angular_speed_rad_s": st("angular_speed_rad_s"),
-        "station_time_s": st("time_s"),
-    }
+    cols = {}
+    for name in MEMBER_COLUMNS:
+        try:
+            cols[name] = column(name)
+        except (KeyError, AttributeError):
+            raise RuntimeError(
+                f"member column {name!r} of fragmodel.ensemble.results.MEMBER_COLUMNS is not stored "
+                "by the catalogue (TrajectoryMember and _member_rows need it)"
+            ) from None
     return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
 
 
@@ -435,8 +470,133 @@ def _clean(x):
     return x
 
 
+TUMBLING_NEEDS_HISTORIES = (
+    "tumbling classification needs member histories: run the ensemble with options.history_every > 0 "
+    "(the late-time body rates are classified from the recorded history)"
+)
+
+
+def _count(n: int, total: int) -> str:
+    return f"{n} of {total} member{'s' if total != 1 else ''}"
+
+
+def warnings_of(
+    columns,
+    *,
+    spec: dict,
+    table_mach: list[float] | None = None,
+    table_warnings: list[dict] | None = None,
+) -> list[dict]:
+    """The science warnings of a set of members, counted per kind.
+
+    Parameters
+    ----------
+    columns : mapping with ``stop_reason (n,)``, ``mach_clamped_evaluations (n,)``,
+        ``station_drift_m (n, k)`` (NaN where a member stopped before the station) and
+        ``tumbling (n,)`` ("" when not classified): a ``MemberResults`` or its ``columns``
+    spec : the ensemble's stored spec (its ``config``: stops, drift stations, history_every)
+    table_mach : the coefficient table's Mach numbers (for the clamp message)
+    table_warnings : the table's own warnings (``table_warnings``), repeated with ``source``
+
+    Returns
+    -------
+    list of ``{"kind", "count", "message", ...}``, one per kind that occurred; ``count`` is in
+    members (``mach_clamped`` adds ``evaluations``, ``station_not_reached`` its ``stations``).
+    Kinds: ``mach_clamped``, ``members_failed``, ``max_steps``, ``station_not_reached``,
+    ``stop_distance_not_reached``, ``tumbling_not_classified``, and the table's kinds.
+    """
+    reasons = np.asarray(columns["stop_reason"], dtype=object).astype(str)
+    n = int(reasons.size)
+    out: list[dict] = []
+    if n == 0:
+        return out
+    config = spec.get("config", {}) or {}
+    clamps = np.asarray(columns["mach_clamped_evaluations"], dtype=np.int64)
+    clamped = int(np.count_nonzero(clamps))
+    if clamped:
+        rng = f" [{min(table_mach):g}, {max(table_mach):g}]" if table_mach else ""
+        out.append(
+            {
+                "kind": "mach_clamped",
+                "count": clamped,
+                "evaluations": int(clamps.sum()),
+                "message": f"{_count(clamped, n)} evaluated the coefficient table outside its Mach "
+                f"range{rng} ({int(clamps.sum())} load evaluations); the table's end values were "
+                "used there, so those loads are extrapolated, not computed",
+            }
+        )
+    for reason, kind, what in (
+        (
+            "failed",
+            "members_failed",
+            "failed numerically (a non-finite state or a step below the "
+            "integrator's minimum); their results are where they stopped",
+        ),
+        (
+            "max_steps",
+            "max_steps",
+            "reached the integrator's step limit (integrator.max_steps) before any stop condition",
+        ),
+    ):
+        k = int(np.count_nonzero(reasons == reason))
+        if k:
+            out.append({"kind": kind, "count": k, "message": f"{_count(k, n)} {what}"})
+    stations = [float(x) for x in config.get("drift_stations_m", []) or []]
+    if stations:
+        drift = np.asarray(columns["station_drift_m"], dtype=float).reshape(n, len(stations))
+        missing = [int(v) for v in np.count_nonzero(~np.isfinite(drift), axis=0)]
+        if any(missing):
+            worst = int(np.count_nonzero(~np.all(np.isfinite(drift), axis=1)))
+            first = next(j for j, m in enumerate(missing) if m)
+            out.append(
+                {
+                    "kind": "station_not_reached",
+                    "count": worst,
+                    "stations": [{"x_m": x, "members": m} for x, m in zip(stations, missing, strict=True)],
+                    "message": f"{_count(worst, n)} stopped before a drift station (first missed: "
+                    f"{stations[first]:g} m by {missing[first]}); their drift there is null and "
+                    "left out of that station's statistics",
+                }
+            )
+    distance = (config.get("stops") or {}).get("distance_m")
+    if distance is not None:
+        short = reasons != "distance"
+        k = int(np.count_nonzero(short))
+        if k:
+            why = {r: int(c) for r, c in zip(*np.unique(reasons[short], return_counts=True), strict=True)}
+            out.append(
+                {
+                    "kind": "stop_distance_not_reached",
+                    "count": k,
+                    "stop_reasons": why,
+                    "message": f"{_count(k, n)} stopped before the stop distance {float(distance):g} m "
+                    f"(stop reasons {why})",
+                }
+            )
+    labels = np.asarray(columns["tumbling"], dtype=object)
+    unclassified = int(sum(1 for x in labels if not x))
+    if unclassified:
+        histories = int(config.get("history_every", 0) or 0) > 0
+        out.append(
+            {
+                "kind": "tumbling_not_classified",
+                "count": unclassified,
+                "message": f"{_count(unclassified, n)} have no tumbling class: "
+                + (
+                    "their histories are too short to classify (fewer than 2 recorded points)"
+                    if histories
+                    else TUMBLING_NEEDS_HISTORIES
+                ),
+            }
+        )
+    for w in table_warnings or []:
+        out.append({**w, "source": "aero_database"})
+    return out
+
+
 def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
-    """Recompute the summary statistics from every stored member (``fragmodel.ensemble.stats``)."""
+    """Recompute the summary statistics and the warnings from every stored member
+    (``fragmodel.ensemble.stats``; :func:`warnings_of`)."""
     from fragmodel.ensemble.stats import drift_statistics, quantile_block
     from fragmodel.ensemble.tumbling import tumbling_fractions
 
@@ -449,15 +609,17 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
             TrajectoryMember.stop_reason,
             TrajectoryMember.tumbling,
             TrajectoryMember.stations,
+            TrajectoryMember.mach_clamped_evaluations,
         ).where(TrajectoryMember.ensemble_id == ensemble.id)
     ).all()
     if not rows:
         return
+    n = len(rows)
     dist = np.array([r[0] for r in rows], dtype=float)
     omega = np.array([r[1] for r in rows], dtype=float)
     stations = stations_of(ensemble)
     summary = {
-        "n": len(rows),
+        "n": n,
         "distance_m": quantile_block(dist),
         "final_angular_speed_rad_s": quantile_block(omega),
         "final_speed_m_s": quantile_block(np.array([r[2] for r in rows], dtype=float)),
@@ -469,12 +631,42 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
     }
     labels = [r[5] for r in rows if r[5]]
     if labels:
-        summary["tumbling"] = tumbling_fractions(labels)
+        summary["tumbling"] = {
+            **tumbling_fractions(labels),
+            "classified": True,
+            "n_unclassified": n - len(labels),
+        }
+    else:
+        histories = int(ensemble.spec.get("config", {}).get("history_every", 0) or 0) > 0
+        summary["tumbling"] = {
+            "classified": False,
+            "reason": TUMBLING_NEEDS_HISTORIES if not histories else "no member history is long enough",
+        }
+    drift = np.array(
+        [(r[6] or {}).get("drift_m", [math.nan] * len(stations)) for r in rows], dtype=float
+    ).reshape(n, len(stations))
     if stations:
-        drift = np.array([r[6].get("drift_m", [math.nan] * len(stations)) for r in rows], dtype=float)
-        summary["drift"] = drift_statistics(drift.reshape(len(rows), len(stations)), stations)
+        summary["drift"] = drift_statistics(drift, stations)
+    table_mach, table_warn = None, None
+    if ensemble.aero_database_id is not None:
+        db = session.get(AeroDatabase, ensemble.aero_database_id)
+        if db is not None:
+            table_mach, table_warn = db.mach_list, db.warnings
+    warnings = warnings_of(
+        {
+            "stop_reason": [r[4] for r in rows],
+            "mach_clamped_evaluations": [r[7] or 0 for r in rows],
+            "station_drift_m": drift,
+            "tumbling": [r[5] for r in rows],
+        },
+        spec=ensemble.spec,
+        table_mach=table_mach,
+        table_warnings=table_warn,
+    )
+    summary["warnings"] = warnings
     summary = _clean(summary)
     ensemble.summary = summary
+    ensemble.warnings = summary["warnings"]
     ensemble.distance_p05_m = summary["distance_m"]["p05"]
     ensemble.distance_p50_m = summary["distance_m"]["median"]
     ensemble.distance_p95_m = summary["distance_m"]["p95"]
@@ -484,7 +676,11 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
 
 
 def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> list[dict]:
+    """The ``trajectory_members`` rows of a ``MemberResults`` (every column of ``MEMBER_COLUMNS``
+    that is not the ensemble's own: ``case`` is its label)."""
     c = results.columns
+    n = len(results)
+    align = np.asarray(c["tumbling_alignment"], dtype=float).reshape(n, 3)
     out = []
     for i in range(len(results)):
         fp = np.asarray(c["final_position_m"][i], dtype=float)
@@ -500,6 +696,10 @@ def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> l
                     "time_s": c["time_s"][i],
                     "distance_m": c["distance_m"][i],
                     "steps": int(c["steps"][i]),
+                    "mach_clamped_evaluations": int(c["mach_clamped_evaluations"][i]),
+                    "tumbling_alignment_max_axis": align[i, 0],
+                    "tumbling_alignment_mid_axis": align[i, 1],
+                    "tumbling_alignment_min_axis": align[i, 2],
                     "final_speed_m_s": c["final_speed_m_s"][i],
                     "final_horizontal_speed_m_s": c["final_horizontal_speed_m_s"][i],
                     "final_angular_speed_rad_s": c["final_angular_speed_rad_s"][i],
@@ -530,8 +730,6 @@ def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> l
             )
         )
     return out
-
-
 
 
 # ------------------------------------------------------------------------------ figures
