@@ -1,17 +1,21 @@
 """The job machinery on its own PostgreSQL database (no API runner touching it): lease claims,
-fencing, re-queue of expired leases and never-submitted jobs after a restart, permanent failures."""
+fencing, re-queue of expired leases and never-submitted jobs after a restart, permanent failures.
+Runners here use the production executor (spawned worker processes)."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import time
 from datetime import timedelta
 
 import pytest
 from alembic import command
-from sqlalchemy import select, update
+from sqlalchemy import select, text, update
 
 from services.catalog.blobs.store import BlobStore, LocalBlobBackend
-from services.catalog.db import session_scope, utcnow
+from services.catalog.db import get_engine, session_scope, utcnow
 from services.catalog.ensembles import service as ensembles
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
@@ -20,7 +24,7 @@ from services.catalog.jobs.context import JobContext, LeaseLost
 from services.catalog.jobs.models import Job
 from services.catalog.jobs.runner import LocalJobRunner
 from services.catalog.settings import Settings
-from tests.services.conftest import alembic_config, create_database, drop_database
+from tests.services.conftest import alembic_config, create_database, drop_database, wait_until
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +37,7 @@ def iso(pg_server, tmp_path_factory):
     settings = Settings(
         database_url=url,
         blob_dir=str(tmp_path_factory.mktemp("iso-blobs")),
-        job_executor="thread",
+        job_executor="process",  # as fragcat serve runs jobs: spawned worker processes
         job_workers=2,
         job_lease_s=5.0,
         job_max_attempts=3,
@@ -225,34 +229,73 @@ def _ensemble_quiet(settings, n, seed):
     return _ensemble(settings, n=n, seed=seed, name="race", require_new=False)
 
 
+def _children(pid: int) -> set[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return {int(x) for x in out.split()}
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _sessions_blocked_by(url: str, backend_pid: int) -> int:
+    with get_engine(url).connect() as c:
+        return c.execute(
+            text("SELECT count(*) FROM pg_stat_activity WHERE :h = ANY(pg_blocking_pids(pid))"),
+            {"h": backend_pid},
+        ).scalar_one()
+
+
 def test_a_killed_worker_process_loses_no_work(iso):
     """SIGKILL the pool process while it holds a job: the pool is replaced, the lease expires, the
-    reaper re-submits the job and the second attempt completes it (the real "worker lost" path)."""
-    import os
-    import signal
+    reaper re-submits the job and the second attempt completes it (the real "worker lost" path).
 
+    The kill must land mid-job whatever the machine's speed or the numba cache: this test holds
+    the ensemble row's lock (SELECT ... FOR UPDATE in an open transaction), the batch claims its
+    job and then blocks on that row, and the test waits until PostgreSQL shows the worker's
+    session waiting on the test's, then kills the worker and only then releases the row."""
     settings = iso.model_copy(
         update={"job_executor": "process", "job_workers": 1, "job_lease_s": 2.0, "reaper_interval_s": 0.5}
     )
     eid, ids = _ensemble(settings, n=2, seed=6)
-    runner = LocalJobRunner(settings)
-    runner.start()
-    try:
-        t0 = time.monotonic()
-        while True:  # wait until the job is claimed (the child is importing fragmodel by then)
-            with session_scope(settings.database_url_value) as s:
-                if s.get(Job, ids[0]).status == "running":
-                    break
-            assert time.monotonic() - t0 < 60, "the job was never claimed"
-            time.sleep(0.01)
-        pids = list(runner._executor._processes)  # the pool's own children, started by this test
-        assert pids
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
-        e = _wait(settings, eid, timeout_s=120)
-    finally:
-        runner.shutdown(wait=True)
+    url = settings.database_url_value
+    me = os.getpid()
+    before = _children(me)
+    with get_engine(url).connect() as barrier:
+        tx = barrier.begin()
+        barrier.execute(text("SELECT id FROM ensembles WHERE id = :id FOR UPDATE"), {"id": eid})
+        holder = barrier.execute(text("SELECT pg_backend_pid()")).scalar_one()
+        runner = LocalJobRunner(settings)
+        runner.start()
+        try:
+            wait_until(  # from another session: pg_stat_activity is a per-transaction snapshot
+                lambda: _sessions_blocked_by(url, holder),
+                90.0,
+                "the batch job never reached the ensemble row held by the test",
+            )
+            with session_scope(url) as s:
+                job = s.get(Job, ids[0])
+                status, attempts, owner = job.status, job.attempts, job.owner
+            assert status == "running" and attempts == 1, (status, attempts)
+            new = {p for p in _children(me) - before if "resource_tracker" not in _cmdline(p)}
+            victims = new
+            parts = (owner or "").split(":")
+            if len(parts) >= 2 and parts[1].isdigit() and int(parts[1]) in new:
+                victims = {int(parts[1])}  # the job's recorded owner process
+            assert victims and me not in victims, (owner, new)
+            for pid in victims:
+                os.kill(pid, signal.SIGKILL)
+            tx.commit()  # release the row: the dead worker's transaction rolls back, the re-run proceeds
+            e = _wait(settings, eid, timeout_s=120)
+        finally:
+            if tx.is_active:
+                tx.rollback()
+            runner.shutdown(wait=True)
     assert e.status == "done" and e.n_done == 2
-    with session_scope(settings.database_url_value) as s:
+    with session_scope(url) as s:
         job = s.get(Job, ids[0])
     assert job.status == "done" and job.attempts == 2, "exactly one re-run after the kill"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import logging
+import time
 
 import pytest
 from alembic import command
@@ -17,6 +17,8 @@ from tests.services.conftest import (
     asgi_post_scope,
     create_database,
     drop_database,
+    fragcat_env,
+    serve_fragcat,
     wait_for,
 )
 from tests.services.meshes import box_stl
@@ -85,13 +87,34 @@ def test_reads_can_require_a_key(settings, api_key):
         assert c.get("/health").status_code in (200, 503), "health stays open for probes"
 
 
-def test_api_key_never_reaches_the_logs(client, api_key, caplog):
-    with caplog.at_level(logging.DEBUG):
-        client.get("/fragments")
-        client.post("/fragments", json={"name": "x"})
-        client.get("/fragments", headers={"X-API-Key": "fc_not_a_real_key"})
-    text = "\n".join(r.getMessage() for r in caplog.records)
-    assert api_key not in text and "fc_not_a_real_key" not in text
+def test_api_key_never_reaches_the_logs(database_url, api_key, tmp_path):
+    """A real `fragcat serve` (uvicorn, access log on at --log-level debug) on the test database:
+    requests with the valid key and a wrong key in X-API-Key; nothing the server wrote (access
+    log, application log, stderr) may contain either key. The access lines must be there (else
+    the check proves nothing)."""
+    import httpx
+
+    wrong = "fc_not_a_real_key_" + "x" * 30
+    env = fragcat_env({
+        "FRAGCAT_DATABASE_URL": database_url,
+        "FRAGCAT_BLOB_DIR": str(tmp_path / "blobs"),
+        "FRAGCAT_JOB_EXECUTOR": "thread",
+        "FRAGCAT_JOB_WORKERS": "1",
+    })
+    with serve_fragcat(tmp_path, env, ["--log-level", "debug"]) as srv:
+        good, bad = {"X-API-Key": api_key}, {"X-API-Key": wrong}
+        assert httpx.get(srv.base + "/fragments", headers=good).status_code == 200
+        r = httpx.post(srv.base + "/fragments", headers=good, json={"name": "x"})
+        assert r.status_code == 422, r.text
+        assert httpx.post(srv.base + "/fragments", headers=bad, json={"name": "x"}).status_code == 401
+        assert httpx.get(srv.base + "/fragments/999999", headers=good).status_code == 404
+        time.sleep(0.5)  # let the access log flush
+        text = srv.output()
+    assert text.count("/fragments") >= 4 and '"GET /fragments HTTP/1.1" 200' in text, (
+        "the access log was not written, so this test could not see a leak:\n" + text[-2000:])
+    for secret, what in ((api_key, "the valid key"), (wrong, "a wrong key")):
+        assert secret not in text, f"{what} reached the server output"
+        assert secret[10:30] not in text, f"part of {what} beyond its listed prefix reached the output"
 
 
 def test_delete_referenced_fragment_is_409_unless_forced(client):
