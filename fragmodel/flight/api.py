@@ -14,7 +14,7 @@ import os
 import sys
 import threading
 import warnings
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 
@@ -23,6 +23,7 @@ import numpy as np
 from fragmodel.aero.table import CoefficientTable, MachClampWarning
 from fragmodel.atmosphere import ATMOSPHERES, ConstantAtmosphere, StandardAtmosphere, atmosphere_arrays
 from fragmodel.flight import kernels as K
+from fragmodel.flight import lanes as _lanes
 from fragmodel.flight.state import (
     OMEGA,
     POSITION,
@@ -60,6 +61,9 @@ HISTORY_COLUMNS = ("time_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", 
                    "p_rad_s", "q_rad_s", "r_rad_s")
 _HISTORY_CHUNK_ROWS = 2048
 _CHUNK_MEMBERS = 64  # members per kernel call (progress granularity, process work unit)
+_LANE_CHUNK_MEMBERS = 256  # members per lane-kernel call: lanes refill within a call (docs/benchmarks.md)
+KERNELS = ("lanes", "scalar")
+PARALLEL = ("threads", "processes")
 _MIN_MEMBERS_FOR_PROCESSES = 32  # below this a process pool costs more than it saves
 
 
@@ -538,6 +542,10 @@ class BatchResult:
     stations_m : (k,) float; station_drift_m, station_speed_m_s, station_angular_speed_rad_s,
     station_time_s : (n, k) float (NaN where a station was not reached)
     histories : list of (m_i, 14) arrays, or None
+    kernel : "lanes" or "scalar", the integrator kernel that flew the batch
+    kernel_note : str or None, why the scalar kernel flew a batch the lane kernel could not
+        (adaptive integrator, history recording, ...), None otherwise
+    parallel : "threads", "processes" or "none" (one worker)
     """
 
     stop_code: np.ndarray
@@ -555,6 +563,9 @@ class BatchResult:
     station_angular_speed_rad_s: np.ndarray
     station_time_s: np.ndarray
     histories: list | None = None
+    kernel: str = "scalar"
+    kernel_note: str | None = None
+    parallel: str = "none"
 
     @property
     def stop_reason(self) -> np.ndarray:
@@ -672,7 +683,10 @@ def _prepare(body: Body, aero, config: FlightConfig, n: int, scale):
 
 
 def _run_chunk(y0: np.ndarray, per_member: dict, common: dict) -> dict:
-    """Integrate one chunk of members in this process (also the process-pool work unit)."""
+    """Integrate one chunk of members in this process or thread (also the process-pool work
+    unit), with the kernel named by ``common["kernel"]`` (default the scalar one)."""
+    if common.get("kernel") == "lanes":
+        return _run_chunk_lanes(y0, per_member, common)
     n = y0.shape[0]
     y = np.ascontiguousarray(y0, dtype=float).copy()
     t = np.zeros(n)
@@ -710,6 +724,29 @@ def _run_chunk(y0: np.ndarray, per_member: dict, common: dict) -> dict:
             break
     return dict(y=y, t=t, steps=steps, rejected=rejected, status=status, clamps=clamps, st_out=st_out,
                 histories=[np.concatenate(p) for p in pieces] if every > 0 else None)
+
+
+def _run_chunk_lanes(y0: np.ndarray, per_member: dict, common: dict) -> dict:
+    """One chunk with the lane kernel (:mod:`fragmodel.flight.lanes`; RK4, no history)."""
+    n = y0.shape[0]
+    y = np.ascontiguousarray(y0, dtype=float).copy()
+    t = np.zeros(n)
+    f = np.zeros((n, STATE_SIZE))
+    steps = np.zeros(n, dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    next_station = np.zeros(n, dtype=np.int64)
+    clamps = np.zeros(n, dtype=np.int64)
+    stations = common["stations"]
+    st_out = np.full((n, stations.size, 4), np.nan)
+    _lanes.run_lanes(y, t, f, steps, status, next_station, clamps,
+                     per_member["mass"], per_member["inertia"], per_member["inv_inertia"],
+                     per_member["area"], per_member["length"],
+                     common["aero_kind"], common["cd"], common["coef"], common["coefp"], common["mach_grid"],
+                     common["alpha0"], common["dalpha"], common["beta0"], common["dbeta"],
+                     common["use_damping"], common["env"], common["atm_params"], common["atm_layers"],
+                     common["stops"], stations, st_out, common["integ"], int(common["lanes"]))
+    return dict(y=y, t=t, steps=steps, rejected=np.zeros(n, dtype=np.int64), status=status, clamps=clamps,
+                st_out=st_out, histories=None)
 
 
 def _available_cores() -> int:
@@ -763,14 +800,35 @@ def pool_start_method(workers: int) -> str:
     return _pool_context().get_start_method()
 
 
+_THREADS: dict = {}  # {"pool": ThreadPoolExecutor, "workers": int, "pid": int}
+
+
+def _shared_threads(workers: int) -> ThreadPoolExecutor:
+    """One thread pool per process for parallel lane batches (the kernels release the GIL, so
+    the threads share the table and the inputs; no start cost worth measuring)."""
+    with _POOL_LOCK:
+        cur = _THREADS.get("pool")
+        if cur is not None and _THREADS["workers"] == workers and _THREADS["pid"] == os.getpid():
+            return cur
+        if cur is not None and _THREADS["pid"] == os.getpid():
+            cur.shutdown(wait=False)
+        pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="fly-batch")
+        _THREADS.update(pool=pool, workers=workers, pid=os.getpid())
+        return pool
+
+
 def shutdown_pool() -> None:
-    """Shut down the shared process pool of :func:`fly_batch` (if any); the next parallel call
-    starts a new one."""
+    """Shut down the shared process pool and thread pool of :func:`fly_batch` (if any); the
+    next parallel call starts a new one."""
     with _POOL_LOCK:
         cur = _POOL.pop("pool", None)
         if cur is not None and _POOL.get("pid") == os.getpid():
             cur.shutdown(wait=True, cancel_futures=True)
         _POOL.clear()
+        cur = _THREADS.pop("pool", None)
+        if cur is not None and _THREADS.get("pid") == os.getpid():
+            cur.shutdown(wait=True)
+        _THREADS.clear()
 
 
 atexit.register(shutdown_pool)
@@ -788,7 +846,8 @@ def progress_bar(total: int, progress):
 
 
 def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None, workers: int | None = None,
-              progress=None) -> BatchResult:
+              progress=None, kernel: str | None = None, lanes: int | None = None,
+              parallel: str | None = None) -> BatchResult:
     """Integrate many trajectories (same body shape, aerodynamics and configuration).
 
     Parameters
@@ -802,13 +861,26 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         Per-member length factors s (report section 5.4): mass s^3, inertia s^5, reference area
         s^2, reference length s; coefficients unchanged.
     workers : int or None
-        Processes: None = all local cores (in-process for fewer than 32 members), 1 = in this
-        process. A member's result does not depend on the chunking (the kernel integrates each
-        member on its own with the same arithmetic). The process pool is started once per
-        process and reused by later calls (:func:`shutdown_pool` ends it).
+        Cores: None = all local cores (in-process for fewer than 32 members), 1 = in this
+        process. A member's result does not depend on the chunking, the kernel's lanes or the
+        workers (each member is integrated on its own with the same arithmetic).
     progress : bool, None or a tqdm-like bar
         True/False: a tqdm bar on stderr or none (None: only when stderr is a terminal); an object
         with ``update(k)`` is advanced by the members flown and left open for its owner.
+    kernel : None, "lanes" or "scalar"
+        None: the batched-lane kernel (:mod:`fragmodel.flight.lanes`, several members advanced
+        together, the same results bit for bit) when the configuration allows it, else the
+        scalar kernel (adaptive integrator, history recording: ``BatchResult.kernel_note`` says
+        why). "lanes" insists (ValueError naming the reason when impossible); "scalar" is the
+        one-member-at-a-time kernel of :mod:`fragmodel.flight.kernels`.
+    lanes : int or None
+        Members per lane group of the lane kernel (None: ``lanes.DEFAULT_LANES``).
+    parallel : None, "threads" or "processes"
+        How ``workers > 1`` run: threads of this process (both kernels release the GIL; one
+        table and one copy of the inputs) or the shared process pool (started once per process
+        and reused, :func:`shutdown_pool` ends it). None: the process pool when it is running or
+        can fork (as fast as threads, measured in docs/benchmarks.md issue 13), threads when it
+        would have to be spawned (a multi-threaded caller: 3-4 s to start a spawned pool).
 
     Returns
     -------
@@ -817,18 +889,44 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     y0 = pack_states(initial_states)
     n = y0.shape[0]
     common, per_member = _prepare(body, aero, config, n, scale)
+    if kernel not in (None, "auto") + KERNELS:
+        raise ValueError(f"kernel must be one of {list(KERNELS)} or None, got {kernel!r}")
+    if parallel not in (None,) + PARALLEL:
+        raise ValueError(f"parallel must be one of {list(PARALLEL)} or None, got {parallel!r}")
+    if lanes is None:
+        lanes = _lanes.DEFAULT_LANES
+    if not (isinstance(lanes, (int, np.integer)) and 1 <= lanes <= 4096):
+        raise ValueError(f"lanes must be an integer in [1, 4096], got {lanes!r}")
+    note = None
+    if kernel != "scalar":
+        note = _lanes.lane_support(config, (common["aero_kind"], common["cd"], common["coef"],
+                                            common["mach_grid"], common["alpha0"], common["dalpha"]))
+        if note is not None and kernel == "lanes":
+            raise ValueError(f"kernel='lanes' is not possible for this batch: {note}")
+    used = "lanes" if (kernel != "scalar" and note is None) else "scalar"
+    if used == "lanes":
+        common["kernel"] = "lanes"
+        common["lanes"] = int(lanes)
+        common["coefp"] = _lanes.pad_table(common["coef"])
+    if parallel is None:
+        parallel = "processes" if pool_start_method(2) in ("running", "fork") else "threads"
     daemon = multiprocessing.current_process().daemon
     if workers is None:
         # A daemonic process (e.g. a Celery prefork child) may not start children: stay in-process.
         workers = _available_cores() if (n >= _MIN_MEMBERS_FOR_PROCESSES and not daemon) else 1
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
-    if workers > 1 and daemon:
-        raise ValueError("workers > 1 is not possible inside a daemonic process (e.g. a Celery worker "
-                         "child); use workers=1")
+    if workers > 1 and daemon and parallel == "processes":
+        raise ValueError("workers > 1 with processes is not possible inside a daemonic process (e.g. a "
+                         "Celery worker child); use workers=1 or parallel='threads'")
     workers = int(min(workers, max(1, n)))
-    chunk = _CHUNK_MEMBERS if workers == 1 else max(1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))
-    bounds = [(a, min(n, a + chunk)) for a in range(0, n, chunk)]
+    if used == "lanes":
+        per_call = _LANE_CHUNK_MEMBERS if workers == 1 else max(
+            4 * int(lanes), min(_LANE_CHUNK_MEMBERS, math.ceil(n / (2 * workers))))
+    else:
+        per_call = _CHUNK_MEMBERS if workers == 1 else max(
+            1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))
+    bounds = [(a, min(n, a + per_call)) for a in range(0, n, per_call)]
 
     def members(a, b):
         return {k: v[a:b] for k, v in per_member.items()}
@@ -840,6 +938,18 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
             for j, (a, b) in enumerate(bounds):
                 results[j] = _run_chunk(y0[a:b], members(a, b), common)
                 if bar is not None:
+                    bar.update(b - a)
+        elif parallel == "threads":
+            from concurrent.futures import as_completed
+
+            pool = _shared_threads(workers)
+            futures = {pool.submit(_run_chunk, y0[a:b], members(a, b), common): j
+                       for j, (a, b) in enumerate(bounds)}
+            for fut in as_completed(futures):
+                j = futures[fut]
+                results[j] = fut.result()
+                if bar is not None:
+                    a, b = bounds[j]
                     bar.update(b - a)
         else:
             from concurrent.futures import as_completed
@@ -884,7 +994,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         mach_clamped_evaluations=clamps, stations_m=common["stations"].copy(),
         station_drift_m=st[:, :, K.ST_DRIFT], station_speed_m_s=st[:, :, K.ST_SPEED],
         station_angular_speed_rad_s=st[:, :, K.ST_OMEGA], station_time_s=st[:, :, K.ST_TIME],
-        histories=histories,
+        histories=histories, kernel=used, kernel_note=note,
+        parallel="none" if workers == 1 else parallel,
     )
 
 

@@ -1,0 +1,750 @@
+"""Batched-lane RK4 kernel: K trajectories advance together in structure-of-arrays form.
+
+The scalar kernel (:func:`fragmodel.flight.kernels.run_batch`) integrates one member at a time;
+each derivative waits on the one before (two atan2, a sqrt, the table's cell index chain, the
+corner reads), so the core has little to overlap. Here ``K`` members ("lanes") advance together:
+the state is a ``(13, K)`` array, and every RK4 stage is a few branch-free loops over the lanes
+that LLVM turns into AVX2/AVX-512 code (gathers for the table corners). The two atan2 calls (and
+the standard atmosphere's exp/pow) stay scalar libm calls in a loop of their own: a vector math
+library would round differently, and these calls are independent across lanes, so the core
+overlaps them anyway.
+
+Same results as the scalar kernel, bit for bit: every floating-point operation of
+:func:`~fragmodel.flight.kernels.derivatives` and of the RK4 step is done in the same order with
+the same operands (no fused multiply-add, no reassociation, divisions kept as divisions: a
+precomputed reciprocal would change the last bit, so only values the scalar kernel recomputes
+identically, such as ``1 / mass``, are precomputed). The table is padded with one extra alpha
+column (a copy of the first), so the wrap-around ``(ia + 1) % na`` is a plain ``ia + 1``; the
+cell index ``floor(fa) % na`` is computed with two selects, exact for the fa range of every table
+whose first alpha lies in (-3 pi, pi] (:func:`lane_support` checks it). Events, stops and drift
+stations are located per lane with the scalar kernel's own routines (``_locate``,
+``_interpolate``, ``_record_station``), and a member's start (quaternion normalisation, first
+derivative, stations behind the start, conditions met at the start) and its final derivative are
+the scalar kernel's functions too. A lane whose member stops is refilled at once with the next
+member; when the queue is empty the remaining lanes are compacted, so the loops run over the
+active lanes only (masked tail). A member's arithmetic never depends on the other lanes: a member
+flown alone gives the bits it gets in a batch.
+
+Not laned (:func:`lane_support` says why; :func:`fragmodel.flight.fly_batch` then uses the scalar
+kernel for that batch and records it in ``BatchResult.kernel`` / ``kernel_note``): the adaptive
+Dormand-Prince integrator (per-member step sizes and rejections), history recording (per-step
+output with pause/resume), and tables whose first alpha is outside (-3 pi, pi].
+
+Vectorisation needs LLVM to know that the arrays do not overlap (a gather from the table next to a
+store cannot be checked at run time). Numba has the switch (``Flags.noalias``, used by its parfor
+gufuncs) but no decorator option for it; :func:`_enable_noalias_option` adds the option mapping to
+numba's CPU target options. If that is impossible (another numba version), the kernel compiles
+without it: still correct, slower; ``NOALIAS`` says which, and ``tests/flight/test_lanes.py``'s
+speed-ratio test fails when the lanes are not at least 2x the scalar kernel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from fragmodel.flight import kernels as K
+from fragmodel.flight.state import (
+    IP,
+    IQ,
+    IQW,
+    IQX,
+    IQY,
+    IQZ,
+    IR,
+    IVX,
+    IVY,
+    IVZ,
+    IX,
+    IY,
+    IZ,
+    RUNNING,
+    STATE_SIZE,
+    STOP_FAILED,
+    STOP_MAX_STEPS,
+)
+
+__all__ = ["DEFAULT_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
+
+DEFAULT_LANES = 16  # chosen by bench/bench_lanes.py (docs/benchmarks.md, issue 13)
+
+
+def _enable_noalias_option() -> bool:
+    """Expose numba's ``Flags.noalias`` as a ``noalias=`` decorator option (CPU target)."""
+    try:
+        from numba.core import cpu, options
+
+        if not hasattr(cpu.CPUTargetOptions, "noalias"):
+            cpu.CPUTargetOptions.noalias = options.TargetOptions.Mapping("noalias")
+        return True
+    except Exception:  # pragma: no cover - another numba layout: compile without it
+        return False
+
+
+NOALIAS = _enable_noalias_option()
+# Lane leaves: no numba runtime (they allocate nothing), array arguments declared not to overlap.
+_LANE_LEAF = dict(cache=True, nogil=True, error_model="numpy", _nrt=False)
+if NOALIAS:
+    _LANE_LEAF["noalias"] = True
+_DRIVER = dict(cache=True, nogil=True, error_model="numpy")
+
+# Rows of the per-lane parameter array P (NPAR, K).
+P_INV_M, P_AREA, P_LEN = 0, 1, 2
+P_I = 3  # 9 rows, inertia row-major
+P_II = 12  # 9 rows, inverse inertia row-major
+NPAR = 21
+
+# Rows of the float scratch array S (NS, K) written by one derivative evaluation.
+S_UX, S_UY, S_UZ, S_SPEED = 0, 1, 2, 3
+S_C = 4  # 9 rows, rotation matrix body -> inertial, row-major
+S_DX, S_DY, S_DZ = 13, 14, 15
+S_RHO, S_A, S_ALPHA, S_BETA = 16, 17, 18, 19
+S_W00, S_W10, S_W01, S_W11, S_TM = 20, 21, 22, 23, 24
+S_MACH = 25
+NS = 26
+# Rows of the integer scratch array IS (NIS, K).
+IS_BASE, IS_IM, IS_CLAMP = 0, 1, 2
+NIS = 3
+
+
+def lane_support(config, aero_arrays) -> str | None:
+    """None when the batch can be flown in lanes, else the reason it cannot (a sentence).
+
+    ``config`` is a :class:`fragmodel.flight.FlightConfig`, ``aero_arrays`` the tuple of
+    ``fragmodel.flight.api._aero_arrays``.
+    """
+    if config.integrator.method != "rk4":
+        return (f"integrator method {config.integrator.method!r} is not laned (per-member adaptive "
+                "steps and rejections); the scalar kernel flies it")
+    if config.history_every > 0:
+        return "history recording is not laned; the scalar kernel flies it"
+    kind, coef, a0, da = aero_arrays[0], aero_arrays[2], aero_arrays[4], aero_arrays[5]
+    if kind == K.AERO_TABLE:
+        na = coef.shape[1]
+        lo = math.floor((-math.pi - a0) / da)
+        hi = math.floor((math.pi - a0) / da)
+        if lo < -na or hi >= 2 * na:
+            return (f"the table's first alpha {math.degrees(a0):.6g} deg is outside (-540, 180] deg; the "
+                    "scalar kernel flies it")
+        if coef.shape[2] < 2:
+            return "the table has fewer than 2 beta rows; the scalar kernel flies it"
+    return None
+
+
+def pad_table(coef: np.ndarray) -> np.ndarray:
+    """Flat copy of a (nm, na, nb, nc) table with alpha column 0 repeated as column na."""
+    c = np.ascontiguousarray(coef, dtype=np.float64)
+    return np.ascontiguousarray(np.concatenate([c, c[:, :1]], axis=1)).reshape(-1)
+
+
+# ----------------------------------------------------------------------------- lane derivative
+
+@nb.njit(**_LANE_LEAF)
+def _lane_front(Y, S, w, env):
+    """Relative wind, speed, rotation matrix and body-axis flight direction of every lane."""
+    wx = env[K.ENV_WX]
+    wy = env[K.ENV_WY]
+    wz = env[K.ENV_WZ]
+    for l in range(w):
+        qw = Y[IQW, l]
+        qx = Y[IQX, l]
+        qy = Y[IQY, l]
+        qz = Y[IQZ, l]
+        ux = Y[IVX, l] - wx
+        uy = Y[IVY, l] - wy
+        uz = Y[IVZ, l] - wz
+        S[S_UX, l] = ux
+        S[S_UY, l] = uy
+        S[S_UZ, l] = uz
+        S[S_SPEED, l] = math.sqrt(ux * ux + uy * uy + uz * uz)
+        s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+        c00 = 1.0 - s * (qy * qy + qz * qz)
+        c01 = s * (qx * qy - qw * qz)
+        c02 = s * (qx * qz + qw * qy)
+        c10 = s * (qx * qy + qw * qz)
+        c11 = 1.0 - s * (qx * qx + qz * qz)
+        c12 = s * (qy * qz - qw * qx)
+        c20 = s * (qx * qz - qw * qy)
+        c21 = s * (qy * qz + qw * qx)
+        c22 = 1.0 - s * (qx * qx + qy * qy)
+        S[S_C + 0, l] = c00
+        S[S_C + 1, l] = c01
+        S[S_C + 2, l] = c02
+        S[S_C + 3, l] = c10
+        S[S_C + 4, l] = c11
+        S[S_C + 5, l] = c12
+        S[S_C + 6, l] = c20
+        S[S_C + 7, l] = c21
+        S[S_C + 8, l] = c22
+        S[S_DX, l] = c00 * ux + c10 * uy + c20 * uz
+        S[S_DY, l] = c01 * ux + c11 * uy + c21 * uz
+        S[S_DZ, l] = c02 * ux + c12 * uy + c22 * uz
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_angles(S, w):
+    """Flow angles (scalar libm atan2, as in the table lookup; independent across lanes)."""
+    for l in range(w):
+        dx = S[S_DX, l]
+        dy = S[S_DY, l]
+        dz = S[S_DZ, l]
+        S[S_BETA, l] = math.atan2(dy, math.sqrt(dx * dx + dz * dz))
+        S[S_ALPHA, l] = math.atan2(dz, dx)
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_atmosphere(Y, S, w, env, atm_params, atm_layers):
+    start_alt = env[K.ENV_START_ALT]
+    for l in range(w):
+        rho, a, _t, _p = K.atmosphere_state(atm_params, atm_layers, start_alt + Y[IZ, l])
+        S[S_RHO, l] = rho
+        S[S_A, l] = a
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_fill(S, w, row, value):
+    for l in range(w):
+        S[row, l] = value
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
+    """Cell index, bilinear weights and Mach interval of every lane (interp_coefficients' order)."""
+    nm = mach_grid.shape[0]
+    na = na1 - 1
+    m0 = mach_grid[0]
+    mlast = mach_grid[nm - 1]
+    for l in range(w):
+        alpha = S[S_ALPHA, l]
+        beta = S[S_BETA, l]
+        fa = (alpha - alpha0) / dalpha
+        ia = math.floor(fa)
+        ta = fa - ia
+        # floor(fa) % na, exact for floor(fa) in [-na, 2 na) (lane_support checks the range)
+        ia = ia - na if ia >= na else ia
+        ia = ia + na if ia < 0 else ia
+        ia = min(max(ia, 0), na - 1)  # memory safety for a non-finite direction only
+        fb = (beta - beta0) / dbeta
+        ib = math.floor(fb)
+        ib = min(max(ib, 0), nbeta - 2)
+        tb = fb - ib
+        tb = min(max(tb, 0.0), 1.0)
+        S[S_W00, l] = (1.0 - ta) * (1.0 - tb)
+        S[S_W10, l] = ta * (1.0 - tb)
+        S[S_W01, l] = (1.0 - ta) * tb
+        S[S_W11, l] = ta * tb
+        IS[IS_BASE, l] = (ia * nbeta + ib) * nc
+        mach = S[S_SPEED, l] / S[S_A, l]
+        S[S_MACH, l] = mach
+        clamped = 0
+        if nm > 1:
+            clamped = 1 if (mach < m0 or mach > mlast) else 0
+        IS[IS_CLAMP, l] = clamped
+        IS[IS_IM, l] = 0
+    if nm > 1:
+        # interval: im = #{j in 1..nm-2 : grid[j] < mach} (the scalar kernel's while loop)
+        for j in range(1, nm - 1):
+            g = mach_grid[j]
+            for l in range(w):
+                IS[IS_IM, l] += 1 if S[S_MACH, l] > g else 0
+        for l in range(w):
+            mach = S[S_MACH, l]
+            im = IS[IS_IM, l]
+            tm = (mach - mach_grid[im]) / (mach_grid[im + 1] - mach_grid[im])
+            if mach <= m0:
+                im = 0
+                tm = 0.0
+            elif mach >= mlast:
+                im = nm - 2
+                tm = 1.0
+            IS[IS_IM, l] = im
+            S[S_TM, l] = tm
+            IS[IS_BASE, l] += im * (na1 * nbeta * nc)
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_corners(IS, CC, CBASE, w, coefp, nm, na1, nbeta, nc):
+    """Per-lane cache of the current cell's corner values: CC[8 c + k, l] holds corner k
+    (00, 10, 01, 11 at Mach level im, then at im + 1) of column c for the cell CBASE[l]. A lane
+    reloads only when its cell changed (a small fraction of stages: the flow direction moves by
+    a fraction of a degree per step)."""
+    da = nbeta * nc
+    db = nc
+    dm = na1 * nbeta * nc
+    for l in range(w):
+        b = IS[IS_BASE, l]
+        if b == CBASE[l]:
+            continue
+        CBASE[l] = b
+        for c in range(nc):
+            bc = b + c
+            CC[8 * c, l] = coefp[bc]
+            CC[8 * c + 1, l] = coefp[bc + da]
+            CC[8 * c + 2, l] = coefp[bc + db]
+            CC[8 * c + 3, l] = coefp[bc + da + db]
+            if nm > 1:
+                bc += dm
+                CC[8 * c + 4, l] = coefp[bc]
+                CC[8 * c + 5, l] = coefp[bc + da]
+                CC[8 * c + 6, l] = coefp[bc + db]
+                CC[8 * c + 7, l] = coefp[bc + da + db]
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_gather(S, CC, CB, w, nm, ncols):
+    """Bilinear (alpha, beta) x linear Mach interpolation of ``ncols`` columns into CB, from
+    the corner cache (interp_coefficients' operation order)."""
+    for c in range(ncols):
+        r = 8 * c
+        if nm > 1:
+            for l in range(w):
+                w00 = S[S_W00, l]
+                w10 = S[S_W10, l]
+                w01 = S[S_W01, l]
+                w11 = S[S_W11, l]
+                v = w00 * CC[r, l] + w10 * CC[r + 1, l] + w01 * CC[r + 2, l] + w11 * CC[r + 3, l]
+                v2 = w00 * CC[r + 4, l] + w10 * CC[r + 5, l] + w01 * CC[r + 6, l] + w11 * CC[r + 7, l]
+                tm = S[S_TM, l]
+                vb = (1.0 - tm) * v + tm * v2
+                CB[c, l] = vb if tm > 0.0 else v
+        else:
+            for l in range(w):
+                CB[c, l] = (S[S_W00, l] * CC[r, l] + S[S_W10, l] * CC[r + 1, l]
+                            + S[S_W01, l] * CC[r + 2, l] + S[S_W11, l] * CC[r + 3, l])
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_linear(S, CB, w, coef):
+    for kk in range(3):
+        a0 = coef[0, 0, kk, 0]
+        a1 = coef[0, 0, kk, 1]
+        a2 = coef[0, 0, kk, 2]
+        b0 = coef[0, 0, kk, 3]
+        b1 = coef[0, 0, kk, 4]
+        b2 = coef[0, 0, kk, 5]
+        for l in range(w):
+            dx = S[S_DX, l]
+            dy = S[S_DY, l]
+            dz = S[S_DZ, l]
+            inv_u = 1.0 / S[S_SPEED, l]
+            CB[kk, l] = (a0 * dx + a1 * dy + a2 * dz) * inv_u
+            CB[3 + kk, l] = (b0 * dx + b1 * dy + b2 * dz) * inv_u
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_damping(Y, S, P, CB, w):
+    for kk in range(6):
+        for l in range(w):
+            f = P[P_LEN, l] / S[S_SPEED, l]
+            wp = Y[IP, l] * f
+            wq = Y[IQ, l] * f
+            wr = Y[IR, l] * f
+            CB[kk, l] += (CB[6 + 3 * kk, l] * wp + CB[7 + 3 * kk, l] * wq + CB[8 + 3 * kk, l] * wr)
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity):
+    """Loads to inertial forces and body moments, Newton and Euler: the derivative into OUT."""
+    for l in range(w):
+        qw = Y[IQW, l]
+        qx = Y[IQX, l]
+        qy = Y[IQY, l]
+        qz = Y[IQZ, l]
+        p = Y[IP, l]
+        q = Y[IQ, l]
+        r = Y[IR, l]
+        OUT[IX, l] = Y[IVX, l]
+        OUT[IY, l] = Y[IVY, l]
+        OUT[IZ, l] = Y[IVZ, l]
+        OUT[IQW, l] = 0.5 * (-qx * p - qy * q - qz * r)
+        OUT[IQX, l] = 0.5 * (qw * p + qy * r - qz * q)
+        OUT[IQY, l] = 0.5 * (qw * q - qx * r + qz * p)
+        OUT[IQZ, l] = 0.5 * (qw * r + qx * q - qy * p)
+        speed = S[S_SPEED, l]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        mx = 0.0
+        my = 0.0
+        mz = 0.0
+        rho = S[S_RHO, l]
+        area = P[P_AREA, l]
+        if aero_kind == K.AERO_CONSTANT:
+            k = -0.5 * rho * speed * cd * area
+            fx = k * S[S_UX, l]
+            fy = k * S[S_UY, l]
+            fz = k * S[S_UZ, l]
+        elif aero_kind != K.AERO_NONE:
+            qa = 0.5 * rho * speed * speed * area
+            fbx = qa * CB[0, l]
+            fby = qa * CB[1, l]
+            fbz = qa * CB[2, l]
+            qal = qa * P[P_LEN, l]
+            mx = qal * CB[3, l]
+            my = qal * CB[4, l]
+            mz = qal * CB[5, l]
+            fx = S[S_C + 0, l] * fbx + S[S_C + 1, l] * fby + S[S_C + 2, l] * fbz
+            fy = S[S_C + 3, l] * fbx + S[S_C + 4, l] * fby + S[S_C + 5, l] * fbz
+            fz = S[S_C + 6, l] * fbx + S[S_C + 7, l] * fby + S[S_C + 8, l] * fbz
+        on = speed > 0.0
+        fx = fx if on else 0.0
+        fy = fy if on else 0.0
+        fz = fz if on else 0.0
+        mx = mx if on else 0.0
+        my = my if on else 0.0
+        mz = mz if on else 0.0
+        inv_m = P[P_INV_M, l]
+        OUT[IVX, l] = fx * inv_m
+        OUT[IVY, l] = fy * inv_m
+        vz = fz * inv_m
+        OUT[IVZ, l] = vz - K.GRAVITY_M_S2 if gravity else vz
+        lx = P[P_I + 0, l] * p + P[P_I + 1, l] * q + P[P_I + 2, l] * r
+        ly = P[P_I + 3, l] * p + P[P_I + 4, l] * q + P[P_I + 5, l] * r
+        lz = P[P_I + 6, l] * p + P[P_I + 7, l] * q + P[P_I + 8, l] * r
+        rx = mx - (q * lz - r * ly)
+        ry = my - (r * lx - p * lz)
+        rz = mz - (p * ly - q * lx)
+        OUT[IP, l] = P[P_II + 0, l] * rx + P[P_II + 1, l] * ry + P[P_II + 2, l] * rz
+        OUT[IQ, l] = P[P_II + 3, l] * rx + P[P_II + 4, l] * ry + P[P_II + 5, l] * rz
+        OUT[IR, l] = P[P_II + 6, l] * rx + P[P_II + 7, l] * ry + P[P_II + 8, l] * rz
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_count_clamps(S, IS, CL, w):
+    for l in range(w):
+        CL[l] += IS[IS_CLAMP, l] if S[S_SPEED, l] > 0.0 else 0
+
+
+def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
+                         na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
+                         atm_layers, std_atm, gravity):
+    """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13, K) -> OUT (13, K)."""
+    if aero_kind != K.AERO_NONE:
+        _lane_front(Y, S, w, env)
+        if std_atm:
+            _lane_atmosphere(Y, S, w, env, atm_params, atm_layers)
+        if aero_kind == K.AERO_TABLE:
+            _lane_angles(S, w)
+            _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc)
+            _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
+            _lane_gather(S, CC, CB, w, mach_grid.shape[0], nc)
+            _lane_count_clamps(S, IS, CL, w)
+        elif aero_kind == K.AERO_LINEAR:
+            _lane_linear(S, CB, w, coef)
+        if use_damping:
+            _lane_damping(Y, S, P, CB, w)
+    _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity)
+
+
+_lane_derivatives = nb.njit(**_LANE_LEAF)(_lane_derivatives_py)
+
+
+# ----------------------------------------------------------------------------- RK4 stages
+
+@nb.njit(**_LANE_LEAF)
+def _stage(Y0, F, YT, w, a):
+    """YT = Y0 + a F (a = 0.5 h or h, as the scalar kernel's ``0.5 * h * f`` / ``h * f``)."""
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            YT[c, l] = Y0[c, l] + a * F[c, l]
+
+
+@nb.njit(**_LANE_LEAF)
+def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            Y1[c, l] = Y0[c, l] + h / 6.0 * (K1[c, l] + 2.0 * K2[c, l] + 2.0 * K3[c, l] + K4[c, l])
+    for l in range(w):
+        n = math.sqrt(Y1[IQW, l] ** 2 + Y1[IQX, l] ** 2 + Y1[IQY, l] ** 2 + Y1[IQZ, l] ** 2)
+        inv = 1.0 / n
+        Y1[IQW, l] *= inv
+        Y1[IQX, l] *= inv
+        Y1[IQY, l] *= inv
+        Y1[IQZ, l] *= inv
+
+
+@nb.njit(**_LANE_LEAF)
+def _finite(Y1, F1, OK, w):
+    for l in range(w):
+        OK[l] = 1
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            good = math.isfinite(Y1[c, l]) and math.isfinite(F1[c, l])
+            OK[l] = OK[l] if good else 0
+
+
+@nb.njit(**_LANE_LEAF)
+def _event_value_lane(kind, threshold, t, Y, l, start_alt):
+    """kernels._event_value on lane ``l`` of a (13, K) array (same expressions)."""
+    if kind == 0:
+        return Y[IVX, l] - threshold
+    if kind == 1:
+        return math.sqrt(Y[IVX, l] ** 2 + Y[IVY, l] ** 2 + Y[IVZ, l] ** 2) - threshold
+    if kind == 2:
+        return threshold - Y[IX, l]
+    if kind == 3:
+        return start_alt + Y[IZ, l]
+    if kind == 4:
+        return threshold - t
+    return threshold - Y[IX, l]
+
+
+# ----------------------------------------------------------------------------- driver
+
+@nb.njit(**_DRIVER)
+def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_inertia, area, length,
+              aero_kind, cd, coef, coefp, mach_grid, alpha0, dalpha, beta0, dbeta, use_damping,
+              env, atm_params, atm_layers, stops, stations, st_out, integ, lanes):
+    """Integrate every member (all start fresh, RK4 only) in ``lanes`` lanes until it stops.
+
+    Per-member arrays as in :func:`fragmodel.flight.kernels.run_batch` (``y`` in: initial states,
+    out: final states; ``t, f, steps, status, next_station, clamps, st_out`` out; ``mass,
+    inertia, inv_inertia, area, length`` in). ``coef`` is the table as the scalar kernel takes it
+    (used for a member's first and last derivative, which are the scalar kernel's own),
+    ``coefp`` its padded flat copy (:func:`pad_table`). Returns the number of lane-steps
+    computed (active lanes only).
+    """
+    n = y.shape[0]
+    nst = stations.shape[0]
+    theta_tol = integ[K.INT_THETA_TOL]
+    max_iter = int(integ[K.INT_ROOT_ITER])
+    max_steps = stops[K.STOPV_MAX_STEPS]
+    start_alt = env[K.ENV_START_ALT]
+    h = integ[K.INT_DT]
+    half_h = 0.5 * h
+    gravity = env[K.ENV_GRAVITY] != 0.0
+    std_atm = atm_params[0] != 0.0
+    nbeta = coef.shape[2]
+    nc = coef.shape[3]
+    na1 = coef.shape[1] + 1
+    kl = max(1, lanes)
+
+    active = np.zeros(K.N_EVENTS, dtype=np.bool_)
+    thresholds = np.zeros(K.N_EVENTS)
+    for kind in range(K.N_EVENTS):
+        if kind == 3:
+            active[kind] = stops[K.STOPV_GROUND] != 0.0 and not math.isnan(stops[K.STOPV_GROUND])
+        else:
+            active[kind] = not math.isnan(stops[kind if kind < 3 else K.STOPV_TIME])
+            thresholds[kind] = stops[kind if kind < 3 else K.STOPV_TIME]
+
+    Y0 = np.zeros((STATE_SIZE, kl))
+    F0 = np.zeros((STATE_SIZE, kl))
+    YT = np.zeros((STATE_SIZE, kl))
+    K2 = np.zeros((STATE_SIZE, kl))
+    K3 = np.zeros((STATE_SIZE, kl))
+    K4 = np.zeros((STATE_SIZE, kl))
+    Y1 = np.zeros((STATE_SIZE, kl))
+    F1 = np.zeros((STATE_SIZE, kl))
+    P = np.zeros((NPAR, kl))
+    S = np.zeros((NS, kl))
+    IS = np.zeros((NIS, kl), dtype=np.int64)
+    CB = np.zeros((max(nc, 6), kl))
+    CC = np.zeros((8 * nc, kl))
+    CBASE = np.full(kl, -1, dtype=np.int64)
+    CL = np.zeros(kl, dtype=np.int64)
+    OK = np.zeros(kl, dtype=np.int64)
+    DONE = np.zeros(kl, dtype=np.int64)
+    T0 = np.zeros(kl)
+    MEM = np.zeros(kl, dtype=np.int64)
+    # constant atmosphere: one evaluation serves every lane (it does not depend on altitude)
+    rho_c, a_c, _tc, _pc = K.atmosphere_state(atm_params, atm_layers, start_alt)
+    if not std_atm:
+        _lane_fill(S, kl, S_RHO, rho_c)
+        _lane_fill(S, kl, S_A, a_c)
+
+    cbuf = np.zeros(max(nc, 6))
+    y0 = np.empty(STATE_SIZE)
+    y1 = np.empty(STATE_SIZE)
+    f0 = np.empty(STATE_SIZE)
+    f1 = np.empty(STATE_SIZE)
+    ytmp = np.empty(STATE_SIZE)
+    ybuf = np.empty(STATE_SIZE)
+    kz = np.zeros(STATE_SIZE)  # Dormand-Prince stages: unused by the RK4 interpolant
+
+    lane_steps = 0
+    nxt = 0
+    w = 0
+    while True:
+        # ------------------------------------------------------------ fill empty lanes
+        while w < kl and nxt < n:
+            i = nxt
+            nxt += 1
+            for c in range(STATE_SIZE):
+                y0[c] = y[i, c]
+            t0 = t[i]
+            K._normalise_quaternion(y0)
+            clamps[i] += K.derivatives(y0, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i],
+                                       aero_kind, cd, coef, mach_grid, alpha0, dalpha, beta0, dbeta,
+                                       use_damping, cbuf, env, atm_params, atm_layers)
+            while next_station[i] < nst and stations[next_station[i]] <= y0[IX]:
+                if stations[next_station[i]] == y0[IX]:
+                    K._record_station(st_out, i, next_station[i], t0, y0)
+                next_station[i] += 1
+            for kind in range(K.N_EVENTS):
+                if not active[kind]:
+                    continue
+                g = K._event_value(kind, thresholds[kind], t0, y0, start_alt)
+                if g < 0.0 or (g == 0.0 and (kind != 3 or y0[IVZ] <= 0.0)):
+                    status[i] = kind + 1
+                    break
+            if status[i] == RUNNING and steps[i] >= max_steps:
+                status[i] = STOP_MAX_STEPS
+            if status[i] != RUNNING:
+                for c in range(STATE_SIZE):
+                    y[i, c] = y0[c]
+                    f[i, c] = f0[c]
+                t[i] = t0
+                continue
+            l = w
+            w += 1
+            MEM[l] = i
+            T0[l] = t0
+            CL[l] = 0
+            CBASE[l] = -1
+            for c in range(STATE_SIZE):
+                Y0[c, l] = y0[c]
+                F0[c, l] = f0[c]
+            P[P_INV_M, l] = 1.0 / mass[i]
+            P[P_AREA, l] = area[i]
+            P[P_LEN, l] = length[i]
+            for a in range(3):
+                for b in range(3):
+                    P[P_I + 3 * a + b, l] = inertia[i, a, b]
+                    P[P_II + 3 * a + b, l] = inv_inertia[i, a, b]
+        if w == 0:
+            break
+        # ------------------------------------------------------------ one RK4 step, w lanes
+        _stage(Y0, F0, YT, w, half_h)
+        _lane_derivatives(YT, K2, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
+                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
+                          atm_layers, std_atm, gravity)
+        _stage(Y0, K2, YT, w, half_h)
+        _lane_derivatives(YT, K3, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
+                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
+                          atm_layers, std_atm, gravity)
+        _stage(Y0, K3, YT, w, h)
+        _lane_derivatives(YT, K4, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
+                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
+                          atm_layers, std_atm, gravity)
+        _combine(Y0, F0, K2, K3, K4, Y1, w, h)
+        _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
+                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
+                          atm_layers, std_atm, gravity)
+        _finite(Y1, F1, OK, w)
+        lane_steps += w
+        # ------------------------------------------------------------ events, stations, per lane
+        # Y1/F1 become the lanes' new states (then Y0 <-> Y1 swap); a lane that stops gets its
+        # stop state (located event) or keeps its old one (failed step) written into Y1/F1.
+        any_done = False
+        for l in range(w):
+            i = MEM[l]
+            DONE[l] = 0
+            if OK[l] == 0:
+                status[i] = STOP_FAILED  # the state stays the one before the failed step
+                for c in range(STATE_SIZE):
+                    Y1[c, l] = Y0[c, l]
+                    F1[c, l] = F0[c, l]
+                DONE[l] = 1
+                any_done = True
+                continue
+            t0 = T0[l]
+            t1 = t0 + h
+            theta_end = 1.0
+            hit = -1
+            copied = False
+            for kind in range(K.N_EVENTS):
+                if not active[kind]:
+                    continue
+                g1 = _event_value_lane(kind, thresholds[kind], t1, Y1, l, start_alt)
+                if g1 <= 0.0:
+                    if not copied:
+                        for c in range(STATE_SIZE):
+                            y0[c] = Y0[c, l]
+                            y1[c] = Y1[c, l]
+                            f0[c] = F0[c, l]
+                            f1[c] = F1[c, l]
+                        copied = True
+                    g0 = K._event_value(kind, thresholds[kind], t0, y0, start_alt)
+                    th = K._locate(kind, thresholds[kind], 0.0, 1.0, g0, g1, t0, h, start_alt,
+                                   K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf,
+                                   theta_tol, max_iter)
+                    if th < theta_end or hit < 0:
+                        theta_end = th
+                        hit = kind
+            if hit >= 0:
+                K._interpolate(K.METHOD_RK4, theta_end, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ytmp)
+                x_end = ytmp[IX]
+            else:
+                x_end = Y1[IX, l]
+            while next_station[i] < nst and stations[next_station[i]] <= x_end:
+                if not copied:
+                    for c in range(STATE_SIZE):
+                        y0[c] = Y0[c, l]
+                        y1[c] = Y1[c, l]
+                        f0[c] = F0[c, l]
+                        f1[c] = F1[c, l]
+                    copied = True
+                j = next_station[i]
+                g0 = K._event_value(K.EVENT_STATION, stations[j], t0, y0, start_alt)
+                if g0 <= 0.0:
+                    th = 0.0
+                else:
+                    gend = stations[j] - x_end
+                    th = K._locate(K.EVENT_STATION, stations[j], 0.0, theta_end, g0, gend, t0, h,
+                                   start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
+                                   ybuf, theta_tol, max_iter)
+                K._interpolate(K.METHOD_RK4, th, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
+                K._record_station(st_out, i, j, t0 + th * h, ybuf)
+                next_station[i] += 1
+            steps[i] += 1
+            if hit >= 0:
+                T0[l] = t0 + theta_end * h
+                clamps[i] += K.derivatives(ytmp, f0, mass[i], inertia[i], inv_inertia[i], area[i],
+                                           length[i], aero_kind, cd, coef, mach_grid, alpha0, dalpha,
+                                           beta0, dbeta, use_damping, cbuf, env, atm_params, atm_layers)
+                status[i] = hit + 1
+                for c in range(STATE_SIZE):
+                    Y1[c, l] = ytmp[c]
+                    F1[c, l] = f0[c]
+                DONE[l] = 1
+                any_done = True
+            else:
+                T0[l] = t1
+                if steps[i] >= max_steps:
+                    status[i] = STOP_MAX_STEPS
+                    DONE[l] = 1
+                    any_done = True
+        Y0, Y1 = Y1, Y0
+        F0, F1 = F1, F0
+        if not any_done:
+            continue
+        # finished members: store them, move the last lane into the hole (masked tail)
+        l = 0
+        while l < w:
+            if DONE[l] == 0:
+                l += 1
+                continue
+            i = MEM[l]
+            for c in range(STATE_SIZE):
+                y[i, c] = Y0[c, l]
+                f[i, c] = F0[c, l]
+            t[i] = T0[l]
+            clamps[i] += CL[l]
+            last = w - 1
+            if l != last:
+                MEM[l] = MEM[last]
+                T0[l] = T0[last]
+                CL[l] = CL[last]
+                CBASE[l] = -1
+                DONE[l] = DONE[last]
+                for c in range(STATE_SIZE):
+                    Y0[c, l] = Y0[c, last]
+                    F0[c, l] = F0[c, last]
+                for c in range(NPAR):
+                    P[c, l] = P[c, last]
+            w -= 1
+            # do not advance l: the moved lane is examined next
+    return lane_steps
