@@ -872,7 +872,9 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         together, the same results bit for bit) when the configuration allows it, else the
         scalar kernel (adaptive integrator, history recording: ``BatchResult.kernel_note`` says
         why). "lanes" insists (ValueError naming the reason when impossible); "scalar" is the
-        one-member-at-a-time kernel of :mod:`fragmodel.flight.kernels`.
+        one-member-at-a-time kernel of :mod:`fragmodel.flight.kernels`. With None the
+        environment variable ``FRAGMODEL_FLIGHT_KERNEL`` (lanes / scalar), when set, chooses: a
+        way to compare whole studies (``fragmodel study``) kernel against kernel.
     lanes : int or None
         Members per lane group of the lane kernel (None: ``lanes.DEFAULT_LANES``).
     parallel : None, "threads" or "processes"
@@ -889,6 +891,11 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     y0 = pack_states(initial_states)
     n = y0.shape[0]
     common, per_member = _prepare(body, aero, config, n, scale)
+    if kernel is None:
+        kernel = os.environ.get("FRAGMODEL_FLIGHT_KERNEL") or None
+        if kernel not in (None,) + KERNELS:
+            raise ValueError(f"FRAGMODEL_FLIGHT_KERNEL must be one of {list(KERNELS)} or unset, "
+                             f"got {kernel!r}")
     if kernel not in (None, "auto") + KERNELS:
         raise ValueError(f"kernel must be one of {list(KERNELS)} or None, got {kernel!r}")
     if parallel not in (None,) + PARALLEL:
