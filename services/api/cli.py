@@ -243,6 +243,17 @@ def build_parser() -> argparse.ArgumentParser:
     revoke = keysub.add_parser("revoke", help="revoke a key by name")
     revoke.add_argument("--name", required=True)
     revoke.set_defaults(func=cmd_apikey_revoke)
+
+    from services.api import batch, query
+
+    batch.add_parsers(sub)  # submit, status, fetch (a campaign manifest)
+    q = sub.add_parser("query", help="query the catalogue (filters, sort, CSV/Parquet/JSON, figures)")
+    query.add_arguments(q)
+    q.set_defaults(func=query.cmd_query)
+
+    from services.api.ops_cli import add_ops_commands
+
+    add_ops_commands(sub)  # worker, beat, jobs
     return parser
 
 

@@ -146,7 +146,8 @@ class Settings(BaseSettings):
                 "FRAGCAT_WORKER_TASK_TIME_LIMIT_S < FRAGCAT_BROKER_VISIBILITY_TIMEOUT_S - "
                 "FRAGCAT_JOB_RETRY_CAP_S (a task must end, and any retry countdown pass, before Redis "
                 f"redelivers its message); got {self.worker_task_soft_time_limit_s}, "
-                f"{self.worker_task_time_limit_s}, {self.broker_visibility_timeout_s} - {self.job_retry_cap_s}"
+                f"{self.worker_task_time_limit_s}, "
+                f"{self.broker_visibility_timeout_s} - {self.job_retry_cap_s}"
             )
         return self
 

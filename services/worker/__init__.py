@@ -1,0 +1,1 @@
+"""The Celery worker: executes catalogue jobs by id (``fragcat worker``)."""
