@@ -77,3 +77,51 @@ def test_example_fragment_from_upload_to_csv_export(client):
 
     cat = client.get("/catalogue/summary", params={"tag": "e2e"}).json()
     assert cat["data"][0]["ensemble"]["id"] == done["id"]
+
+    _members_equal_a_library_refly(client, path, table, done)
+
+
+def _members_equal_a_library_refly(client, path, table, done):
+    """The envelope above passes a wrong reference area, swapped alpha/beta or an ignored attitude
+    (35-584 m around ~107 m). So fly the same members with the library alone, from the same mesh
+    file, its own build_table and a spec written here from the request (not the service's stored
+    spec), and require the members the API returns bit for bit, as the study tests do for the CLI."""
+    import pyarrow.parquet as papq
+
+    from fragmodel.aero import build_table
+    from fragmodel.ensemble import EnsembleSpec, MemberResults, run_members
+    from fragmodel.ensemble.distributions import Distribution
+    from fragmodel.flight import FlightConfig, StopConditions
+    from fragmodel.geometry import Fragment
+
+    fragment = Fragment.from_mesh_file(path, "mm", 7800.0, name="example")
+    own = build_table(fragment, [5.0], 30.0)
+    assert table["reference_area_m2"] == own.reference_area_m2
+    assert table["reference_length_m"] == own.reference_length_m
+    served = client.get(table["coefficients_url"]).json()
+    np.testing.assert_allclose(np.asarray(served["coefficients"]), own.coefficients, rtol=0, atol=1e-12,
+                               err_msg="the service's table (mach, alpha, beta, 6) is build_table's")
+    spec = EnsembleSpec(
+        fragment=fragment,
+        aero=own,
+        config=FlightConfig(stops=StopConditions(horizontal_speed_m_s=V_STOP), drift_stations_m=(10.0, 30.0)),
+        n=20,
+        seed=2024,
+        angular_speed_deg_s=Distribution.from_dict({"kind": "uniform", "low": 0.0, "high": 1000.0}),
+    )
+    indices = [0, 7, 19]
+    again = run_members(spec, indices, workers=1)
+    pq = client.get(done["members_url"], params={"format": "parquet"})
+    assert pq.status_code == 200, pq.text
+    api = MemberResults.from_arrow(papq.read_table(io.BytesIO(pq.content)))
+    rows = [int(np.flatnonzero(api["member_index"] == i)[0]) for i in indices]
+    compared = []
+    for k in ("initial_quaternion", "initial_omega_body_rad_s", "final_position_m", "final_velocity_m_s",
+              "final_quaternion", "final_omega_body_rad_s", "time_s", "distance_m", "station_drift_m"):
+        if k not in again.columns:
+            continue
+        assert k in api.columns, f"the API export lacks the library column {k}"
+        assert np.array_equal(np.asarray(api[k])[rows], again[k], equal_nan=True), (
+            f"{k}: API {np.asarray(api[k])[rows]} vs library re-fly {again[k]}")
+        compared.append(k)
+    assert {"final_position_m", "final_velocity_m_s", "time_s"} <= set(compared), compared

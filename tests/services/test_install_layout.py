@@ -2,8 +2,8 @@
 
 The image runs ``pip install .`` in ``/app``: the code lands in site-packages (no alembic.ini
 next to it) and ``/app``, the working directory, holds alembic.ini and migrations/. The compose
-``migrate`` service runs ``fragcat db upgrade`` there; it used to fail with "alembic.ini not
-found", so the API never started.
+``migrate`` service runs ``fragcat db upgrade`` there, against PostgreSQL in production mode; it
+used to fail with "alembic.ini not found", so the API never started.
 """
 
 from __future__ import annotations
@@ -16,10 +16,20 @@ from pathlib import Path
 
 import pytest
 
+from tests.services.conftest import alembic_config, create_database, drop_database
+
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_db_upgrade_from_installed_code_uses_the_working_directory(tmp_path):
+def test_db_upgrade_from_installed_code_uses_the_working_directory(tmp_path, pg_server):
+    """As the compose ``migrate`` service does it: production mode, PostgreSQL, an absolute blob
+    directory; the schema must reach Alembic's head on a fresh PostgreSQL database."""
+    from alembic.script import ScriptDirectory
+    from sqlalchemy import create_engine, inspect
+    from sqlalchemy import text as sql
+
+    from services.catalog.models import Base
+
     site, app = tmp_path / "site", tmp_path / "app"
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
     for pkg in ("services", "fragmodel"):
@@ -27,8 +37,12 @@ def test_db_upgrade_from_installed_code_uses_the_working_directory(tmp_path):
     app.mkdir()
     shutil.copy(REPO / "alembic.ini", app / "alembic.ini")
     shutil.copytree(REPO / "migrations", app / "migrations", ignore=ignore)
+    host, port = pg_server
+    name = create_database(host, port)
+    url = f"postgresql+psycopg://postgres@{host}:{port}/{name}"
     env = {k: v for k, v in os.environ.items() if not k.startswith("FRAGCAT_") and k != "PYTHONPATH"}
-    env["FRAGCAT_DATABASE_URL"] = f"sqlite:///{tmp_path / 'c.sqlite3'}"
+    env |= {"FRAGCAT_PRODUCTION": "true", "FRAGCAT_DATABASE_URL": url,
+            "FRAGCAT_BLOB_DIR": str(tmp_path / "blobs")}
     runner = tmp_path / "fragcat_installed.py"  # what the console script does, from site-packages
     runner.write_text(
         "import sys\n"
@@ -38,12 +52,20 @@ def test_db_upgrade_from_installed_code_uses_the_working_directory(tmp_path):
         "sys.exit(cli.main(sys.argv[1:]))\n"
     )
     cmd = [sys.executable, str(runner), "db", "upgrade"]
-    r = subprocess.run(cmd, cwd=app, env=env, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert (tmp_path / "c.sqlite3").exists()
-    elsewhere = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert elsewhere.returncode == 2 and "alembic.ini" in elsewhere.stderr, elsewhere.stderr
-    assert len(elsewhere.stderr.strip().splitlines()) == 1 and "Traceback" not in elsewhere.stderr
+    engine = create_engine(url)
+    try:
+        r = subprocess.run(cmd, cwd=app, env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        head = ScriptDirectory.from_config(alembic_config(url)).get_current_head()
+        with engine.connect() as c:
+            assert c.execute(sql("SELECT version_num FROM alembic_version")).scalar_one() == head
+        assert set(Base.metadata.tables) <= set(inspect(engine).get_table_names())
+        elsewhere = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+        assert elsewhere.returncode == 2 and "alembic.ini" in elsewhere.stderr, elsewhere.stderr
+        assert len(elsewhere.stderr.strip().splitlines()) == 1 and "Traceback" not in elsewhere.stderr
+    finally:
+        engine.dispose()
+        drop_database(host, port, name)
 
 
 def test_compose_file_keeps_the_broker_and_the_order_right():
