@@ -11,7 +11,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from services.api import errors, openapi_doc
+from services.api import docs_ui, errors, openapi_doc
 from services.api.limits import BodySizeLimit, JsonLimits
 from services.catalog.blobs.store import BlobStore, make_backend
 from services.catalog.db import session_factory
@@ -70,6 +70,8 @@ def create_app(
         description=DESCRIPTION + f"\nModel version (part of every input hash): `{MODEL_VERSION}`.\n",
         generate_unique_id_function=openapi_doc.operation_id,
         lifespan=lifespan,
+        docs_url=None,  # docs_ui serves /docs with local assets (the default page loads a CDN)
+        redoc_url=None,
         responses={
             401: {"model": errors.ErrorBody, "description": "missing or invalid API key"},
             422: {"model": errors.ErrorBody, "description": "bad input, with the reason"},
@@ -81,6 +83,7 @@ def create_app(
     app.state.sessions = session_factory(settings.database_url_value)
     app.state.blobs = BlobStore(make_backend(settings.blob_location, settings.s3_endpoint_url))
     errors.install(app)
+    docs_ui.install(app, app.title)
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first

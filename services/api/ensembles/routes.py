@@ -74,7 +74,7 @@ def create_ensemble(
         stop=body.stop,
         options=body.options,
         sampling=body.sampling,
-        aero_model=body.aero,
+        aero_model=body.aero.model_dump() if body.aero is not None else None,
         label=body.label,
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
@@ -127,6 +127,7 @@ def delete_ensemble(session: SessionDep, _key: WriteKey, row: EnsembleDep) -> Re
 )
 def extend_ensemble(
     body: EnsembleExtend,
+    response: Response,
     session: SessionDep,
     runner: RunnerDep,
     settings: SettingsDep,
@@ -142,7 +143,9 @@ def extend_ensemble(
         batch_size=settings.ensemble_batch_size,
     )
     submit_after_commit(session, background, runner, job_ids)
-    return EnsemblePublic.of(row)
+    out = EnsemblePublic.of(row)
+    response.headers["Location"] = out.url
+    return out
 
 
 @router.get(

@@ -3,11 +3,34 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.api.fragments.schemas import FragmentPublic
+
+
+class ConstantDragModel(BaseModel):
+    """Orientation-independent drag (report Appendix C): no side force, no moment."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["constant_drag"]
+    cd: Annotated[float, Field(ge=0, allow_inf_nan=False, description="drag coefficient")]
+    reference_area_m2: Annotated[float, Field(gt=0, allow_inf_nan=False, description="m^2")]
+
+
+class NoAeroModel(BaseModel):
+    """No aerodynamic loads (a vacuum flight)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["none"]
+
+
+AeroModel = Annotated[ConstantDragModel | NoAeroModel, Field(discriminator="kind")]
+#: Integers are strict: ``true`` or ``"10"`` is refused, not read as 1 or 10.
+StrictId = Annotated[int, Field(ge=1, le=2**31 - 1, strict=True)]
 
 
 class EnsembleCreate(BaseModel):
@@ -25,17 +48,17 @@ class EnsembleCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    fragment_id: Annotated[int, Field(ge=1, le=2**31 - 1)]
-    aero_database_id: Annotated[int, Field(ge=1, le=2**31 - 1)] | None = Field(
-        None, description="a ready coefficient table of the fragment"
+    fragment_id: StrictId
+    aero_database_id: StrictId | None = Field(
+        None, description="a ready coefficient table of the fragment (or give aero, not both)"
     )
-    aero: dict | None = Field(
+    aero: AeroModel | None = Field(
         None,
         description="analytic model instead of a table: {'kind': 'constant_drag', "
         "'cd': 1.2, 'reference_area_m2': 3e-4} or {'kind': 'none'}",
     )
-    n: int = Field(description="number of members (1 to the service's maximum)")
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    n: int = Field(strict=True, description="number of members (1 to the service's maximum)")
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1, strict=True)] = 0
     stop: dict[str, Any]
     sampling: dict[str, Any] = Field(default_factory=dict)
     options: dict[str, Any] = Field(default_factory=dict)
@@ -45,7 +68,7 @@ class EnsembleCreate(BaseModel):
 class EnsembleExtend(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    additional: int = Field(description="members to add (indices N..N+K-1, same root seed)")
+    additional: int = Field(strict=True, description="members to add (indices N..N+K-1, same root seed)")
 
 
 class EnsemblePublic(BaseModel):

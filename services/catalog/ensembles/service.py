@@ -115,6 +115,14 @@ def build_spec(
     if isinstance((sampling or {}).get("initial"), dict):
         _check_keys(sampling["initial"], INITIAL_KEYS, "sampling.initial")
     _check_keys(stop, tuple(f.name for f in dataclasses.fields(StopConditions)), "stop")
+    for key, value in stop.items():  # strict: "10" or true is not a speed
+        if key == "ground":
+            ok = isinstance(value, bool)
+        else:
+            ok = value is None or (isinstance(value, int | float) and not isinstance(value, bool))
+        if not ok:
+            want = "true or false" if key == "ground" else "a number (or null)"
+            raise Invalid(f"stop.{key} must be {want}, got {value!r}", field=f"stop.{key}")
     try:
         stops = StopConditions(**stop)
     except TypeError as exc:
@@ -137,7 +145,51 @@ def build_spec(
     if table is None and aero_model is not None:
         d["aero"] = aero_model
     d.update({"n": n, "seed": seed, "label": label})
-    return EnsembleSpec.from_dict(d, science_fragment, table)
+    spec = EnsembleSpec.from_dict(d, science_fragment, table)
+    check_flight(spec)
+    return spec
+
+
+#: Largest fixed RK4 step accepted (s): 100 times the report's 1e-5 s. A 2.5 km/s fragment moves
+#: 2.5 m in it; any larger step integrates nothing useful (every member of a dt_s = 1e9 request
+#: "failed" and the ensemble still ended done).
+MAX_RK4_DT_S = 1e-3
+
+
+def check_flight(spec) -> None:
+    """Refuse flights that are valid numbers but cannot give a useful answer (Invalid, naming the
+    field): a stop speed at or above the initial speed (every member stops at distance 0), an RK4
+    step above :data:`MAX_RK4_DT_S` or longer than the stop time."""
+    stops = spec.config.stops
+    v0 = np.asarray(spec.velocity_m_s, dtype=float)
+    speed0 = float(np.linalg.norm(v0))
+    if stops.speed_m_s is not None and stops.speed_m_s >= speed0:
+        raise Invalid(
+            f"stop.speed_m_s={stops.speed_m_s:g} m/s is not below the initial speed {speed0:g} m/s "
+            "(sampling.initial.velocity_m_s): every member would stop at once",
+            field="stop.speed_m_s",
+        )
+    if stops.horizontal_speed_m_s is not None and stops.horizontal_speed_m_s >= v0[0]:
+        raise Invalid(
+            f"stop.horizontal_speed_m_s={stops.horizontal_speed_m_s:g} m/s is not below the initial "
+            f"horizontal (x) speed {v0[0]:g} m/s (sampling.initial.velocity_m_s): every member would "
+            "stop at once",
+            field="stop.horizontal_speed_m_s",
+        )
+    integ = spec.config.integrator
+    if integ.method == "rk4":
+        if integ.dt_s > MAX_RK4_DT_S:
+            raise Invalid(
+                f"options.integrator.dt_s={integ.dt_s:g} s is above the largest accepted RK4 step "
+                f"{MAX_RK4_DT_S:g} s (the report uses 1e-5 s)",
+                field="options.integrator.dt_s",
+            )
+        if stops.time_s is not None and integ.dt_s > stops.time_s:
+            raise Invalid(
+                f"options.integrator.dt_s={integ.dt_s:g} s is longer than the whole flight "
+                f"(stop.time_s={stops.time_s:g} s)",
+                field="options.integrator.dt_s",
+            )
 
 
 def _science(*, session: Session, blobs: BlobStore, ensemble: Ensemble, n: int | None = None):
@@ -197,6 +249,11 @@ def create_ensemble(
 ) -> tuple[Ensemble, bool, list[int]]:
     """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``."""
     _check_n(n, max_members, "n")
+    if aero_database_id is not None and aero_model is not None:
+        raise Invalid(
+            "give aero_database_id (a coefficient table) or aero (an analytic model), not both",
+            field="aero",
+        )
     fragment = fragments.get_fragment(session=session, fragment_id=fragment_id)
     table, aero_hash = None, None
     if aero_database_id is not None:
@@ -214,7 +271,10 @@ def create_ensemble(
             "({'kind': 'constant_drag', 'cd': ..., 'reference_area_m2': ...} or {'kind': 'none'})",
             field="aero_database_id",
         )
-    science = fragments.science_fragment(fragment=fragment, blobs=blobs)
+    # The spec's canonical form needs only the mass properties: the stored mesh is not read and
+    # re-validated here (a repeat submission finds its row by the hash below, in milliseconds);
+    # the batch jobs fly the full fragment.
+    science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=False)
     try:
         spec = build_spec(
             science_fragment=science,

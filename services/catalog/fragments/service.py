@@ -372,11 +372,15 @@ def delete_fragment(*, session: Session, fragment: Fragment, force: bool = False
     session.flush()
 
 
-def science_fragment(*, fragment: Fragment, blobs: BlobStore):
-    """The ``fragmodel.geometry.Fragment`` of a stored fragment (mesh re-validated from its blob)."""
+def science_fragment(*, fragment: Fragment, blobs: BlobStore | None, mesh: bool = True):
+    """The ``fragmodel.geometry.Fragment`` of a stored fragment (mesh re-validated from its blob).
+
+    ``mesh=False`` gives the stored mass properties only (no blob read, no mesh validation): enough
+    for what does not need the surface, e.g. the canonical form of an ensemble spec.
+    """
     from fragmodel.geometry import Fragment as ScienceFragment
 
-    if fragment.source == "mesh":
+    if fragment.source == "mesh" and mesh:
         loaded = load_mesh_bytes(
             blobs.get(fragment.mesh_sha256), fragment.mesh_filename or "mesh.stl", fragment.mesh_length_unit
         )
