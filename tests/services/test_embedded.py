@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
 
 import httpx
 import pytest
+
+from tests.services.conftest import serve_fragcat, wait_until
 
 FRAGCAT = [sys.executable, "-m", "services.api.cli"]
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -29,12 +29,6 @@ def _run(args, tmp_path, **kw):
     )
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_cli_errors_are_one_line_exit_2(tmp_path):
     r = _run(["apikey", "create", "--name", "x"], tmp_path)
     assert r.returncode == 2 and "fragcat db upgrade" in r.stderr and "Traceback" not in r.stderr
@@ -45,7 +39,10 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
         and "production mode refuses" in r.stderr
         and len(r.stderr.strip().splitlines()) == 1
     )
-    env = _env(tmp_path) | {"FRAGCAT_DATABASE_URL": "postgresql+psycopg://postgres@127.0.0.1:1/none"}
+    env = _env(tmp_path) | {
+        "FRAGCAT_DATABASE_URL": "postgresql+psycopg://postgres@127.0.0.1:1/none",
+        "FRAGCAT_BLOB_DIR": str(tmp_path / "blobs"),  # a non-SQLite catalogue needs an absolute one
+    }
     r = subprocess.run(FRAGCAT + ["db", "upgrade"], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert r.returncode == 2 and "database unavailable" in r.stderr and "Traceback" not in r.stderr
 
@@ -57,23 +54,9 @@ def test_embedded_serve_end_to_end(tmp_path):
     assert created.returncode == 0, created.stderr
     key = created.stdout.strip()
     assert key.startswith("fc_") and "shown only this once" in created.stderr
-    port = _port()
-    server = subprocess.Popen(
-        FRAGCAT + ["serve", "--port", str(port), "--log-level", "warning"],
-        cwd=tmp_path,
-        env=_env(tmp_path) | {"FRAGCAT_JOB_WORKERS": "1"},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        base = f"http://127.0.0.1:{port}"
-        for _ in range(150):
-            try:
-                if httpx.get(base + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
+    env = _env(tmp_path) | {"FRAGCAT_JOB_WORKERS": "1"}
+    with serve_fragcat(tmp_path, env, ["--log-level", "warning"]) as srv:
+        base = srv.base
         health = httpx.get(base + "/health").json()
         assert health["status"] == "ok" and health["job_runner"]["executor"] == "process", health
         assert httpx.get(base + "/version").json()["database_dialect"] == "sqlite"
@@ -100,20 +83,16 @@ def test_embedded_serve_end_to_end(tmp_path):
         )
         assert ens.status_code == 202, ens.text
         url = base + ens.json()["url"]
-        t0 = time.monotonic()
-        while (body := httpx.get(url).json())["status"] not in ("done", "failed"):
-            assert time.monotonic() - t0 < 120, body
-            time.sleep(0.3)
+        body = wait_until(
+            lambda: (b := httpx.get(url).json())["status"] in ("done", "failed") and b,
+            120.0,
+            "the embedded ensemble did not finish",
+            interval_s=0.3,
+            details=srv.output,
+        )
         assert body["status"] == "done" and body["n_done"] == 5, body
         assert (tmp_path / "var" / "fragcat" / "catalog.sqlite3").exists()
-    finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
-    assert "Traceback" not in server.stderr.read()
+    assert "Traceback" not in srv.output(), srv.output()[-3000:]
 
 
 def _children(pid: int) -> set[int]:
@@ -136,22 +115,9 @@ def test_stopped_server_leaves_no_pool_processes(tmp_path, sig):
     serve`: its pool processes exit too. They used to stay behind, idle, ~150 MB each."""
     assert _run(["db", "upgrade"], tmp_path).returncode == 0
     key = _run(["apikey", "create", "--name", "k"], tmp_path).stdout.strip()
-    port = _port()
-    server = subprocess.Popen(
-        FRAGCAT + ["serve", "--port", str(port), "--log-level", "warning"],
-        cwd=tmp_path,
-        env=_env(tmp_path) | {"FRAGCAT_JOB_WORKERS": "2", "FRAGCAT_ENSEMBLE_BATCH_SIZE": "1"},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        base = f"http://127.0.0.1:{port}"
-        for _ in range(150):
-            try:
-                if httpx.get(base + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
+    env = _env(tmp_path) | {"FRAGCAT_JOB_WORKERS": "2", "FRAGCAT_ENSEMBLE_BATCH_SIZE": "1"}
+    with serve_fragcat(tmp_path, env, ["--log-level", "warning"]) as srv:
+        base, server = srv.base, srv.proc
         h = {"X-API-Key": key}
         frag = httpx.post(
             base + "/fragments",
@@ -169,17 +135,42 @@ def test_stopped_server_leaves_no_pool_processes(tmp_path, sig):
             },
         )
         assert r.status_code == 202, r.text
-        t0 = time.monotonic()
-        while len(workers := _children(server.pid)) < 3:  # two pool processes + the resource tracker
-            assert time.monotonic() - t0 < 60, workers
-            time.sleep(0.2)
+        workers = wait_until(  # two pool processes + the resource tracker
+            lambda: c if len(c := _children(server.pid)) >= 3 else None,
+            60.0,
+            "the server never started its two pool processes",
+            interval_s=0.2,
+        )
         server.send_signal(sig)
         server.wait(timeout=30)
-        t0 = time.monotonic()
-        while alive := {p for p in workers if _alive(p)}:
-            assert time.monotonic() - t0 < 15, f"pool processes {sorted(alive)} outlived the server ({sig!r})"
-            time.sleep(0.2)
-    finally:
-        if server.poll() is None:
-            server.kill()
-            server.wait()
+        wait_until(
+            lambda: not {p for p in workers if _alive(p)},
+            15.0,
+            f"pool processes outlived the server ({sig!r})",
+            interval_s=0.2,
+            details=lambda: f"alive: {sorted(p for p in workers if _alive(p))}",
+        )
+
+
+def test_serve_helper_retries_a_taken_port_and_names_an_early_exit(tmp_path, monkeypatch):
+    """The helper the server tests use: a port taken between choosing and binding it (the free-port
+    race) means a second try on another port, not a failed or hung test; a server that exits
+    before answering fails at once with its own output, not after a silent wait."""
+    import socket
+
+    import tests.services.conftest as helpers
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ports = iter([taken.getsockname()[1]])
+        real = helpers.free_port
+        monkeypatch.setattr(helpers, "free_port", lambda: next(ports, None) or real())
+        with serve_fragcat(tmp_path, _env(tmp_path), ["--log-level", "warning"]) as srv:
+            assert srv.base != f"http://127.0.0.1:{taken.getsockname()[1]}"
+            assert httpx.get(srv.base + "/health").status_code == 200
+    bad = _env(tmp_path) | {"FRAGCAT_JOB_EXECUTOR": "fork-bomb"}
+    with pytest.raises(AssertionError, match="exited with 2 before answering") as err:
+        with serve_fragcat(tmp_path, bad, ready_timeout_s=60):
+            pass
+    assert "FRAGCAT_JOB_EXECUTOR" in str(err.value), "the server's own message is in the failure"
