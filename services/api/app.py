@@ -89,4 +89,7 @@ def create_app(
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
     for router in (system_router, fragments_router, aero_router, ensembles_router):
         app.include_router(router)
+    from services.api import web
+
+    web.install(app)  # the catalogue browser under /ui (not in the OpenAPI document)
     return app
