@@ -104,7 +104,11 @@ def register(subparsers) -> None:
                                    "mach,alpha_deg,beta_deg,Cx,Cy,Cz,Cl,Cm,Cn (mach optional: then give "
                                    "--mach; alpha_rad/beta_rad accepted). Metadata as '# key = value' "
                                    "lines before the header: reference_area_m2 (or _cm2, _mm2, _in2), "
-                                   "reference_length_m (or _cm, _mm, _in), moment_center_m, method, name, "
+                                   "reference_length_m (or _cm, _mm, _in), moment_center_m (3 numbers, mesh "
+                                   "axes; "
+                                   "WITHOUT this line the moments are taken to be about the mesh origin "
+                                   "0 0 0, and flights transfer them to the fragment's centre of mass on "
+                                   "that assumption, with a warning when the two differ), method, name, "
                                    "symmetry_planes (xz xy yz: fill a partial sphere by mirror symmetry). "
                                    "The grid must be complete and regular; a bad file is refused naming "
                                    "the line and column.")
@@ -277,6 +281,10 @@ def _cmd_import(args) -> int:
         _print(t.summary(), True)
     else:
         print(f"wrote {args.out}: {t.mach.size} Mach x {t.alpha_deg.size} alpha x {t.beta_deg.size} beta")
+    if t.flags.get("moment_center_defaulted"):
+        print("fragmodel aero import: note: the file has no '# moment_center_m' line: its moments are taken "
+              "about the mesh origin (0 0 0); flights move them to the fragment's centre of mass",
+              file=sys.stderr)
     return 0
 
 

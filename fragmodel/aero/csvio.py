@@ -17,7 +17,10 @@ header). One header line of column names, then one row per (mach, alpha, beta)::
 Recognised metadata keys: ``format``, ``method``, ``name``, ``symmetry_planes`` (names of the
 grid-aligned mirror planes "xz", "xy", "yz" used to fill a file that covers only part of the
 sphere), ``reference_area_<unit>`` with unit in m2, cm2, mm2, in2, ``reference_length_<unit>``
-and ``moment_center_<unit>`` with unit in m, cm, mm, in. Angle columns are ``alpha_deg`` /
+and ``moment_center_<unit>`` with unit in m, cm, mm, in (the point the moments are about, in the
+mesh's axes; without it the mesh origin (0, 0, 0) is meant, recorded as
+``flags["moment_center_defaulted"]``: flights move the moments to the centre of mass,
+:func:`fragmodel.aero.moments.table_for_fragment`). Angle columns are ``alpha_deg`` /
 ``beta_deg`` or ``alpha_rad`` / ``beta_rad``; ``mach`` may be absent (a Mach-independent table,
 then ``mach`` must be given to :func:`read_csv`). Any other key or column is refused.
 
@@ -309,7 +312,8 @@ def _read_csv(path, mach, reference_area_m2, reference_length_m, method) -> Coef
         method=method or meta.get("method", "import"),
         parameters={"source_file": os.path.basename(path), "symmetry_planes": planes},
         fragment={"name": meta["name"]} if "name" in meta else {},
-        flags={"imported_from_csv": True, "symmetry_planes": planes})
+        flags={"imported_from_csv": True, "symmetry_planes": planes,
+               **({} if "moment_center_m" in meta else {"moment_center_defaulted": True})})
 
 
 def _from_orbit(coef, red: SymmetryReduction, i: int, j: int, na: int, nb: int):

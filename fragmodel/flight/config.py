@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fragmodel.aero.moments import MOMENT_CENTER_RTOL, moments_about_center_of_mass, table_for_fragment
 from fragmodel.flight.api import (
     STATE_GROUPS,
     ConstantDrag,
@@ -66,7 +67,8 @@ __all__ = [
     "parse_environment_section",
     "parse_integrator_section",
     "parse_output_section",
-    "moments_about_center_of_mass",
+    "moments_about_center_of_mass",  # lives in fragmodel.aero.moments; kept importable from here
+    "MOMENT_CENTER_RTOL",
 ]
 
 FLY_SECTIONS = ("fragment", "aero", "initial", "stop", "environment", "integrator", "output")
@@ -278,7 +280,9 @@ def parse_aero_section(section, fragment=None, base_dir: Path | None = None, pro
       (:func:`fragmodel.aero.csvio.read_csv`; for a CSV only, ``mach`` for a file without a
       mach column and ``reference_area_m2`` / ``reference_length_m`` overriding the file's).
       Moments are transferred to the fragment's centre of mass when the table's
-      ``moment_center_m`` differs from it (:func:`moments_about_center_of_mass`).
+      ``moment_center_m`` differs from it (:func:`fragmodel.aero.moments.table_for_fragment`; a
+      CSV without a moment-centre line means the mesh origin, with a warning when that is not
+      the centre of mass).
     * ``"constant"``: ``cd`` and ``reference_area_m2`` (Appendix C drag, no side force, no moment).
     * ``"none"``: no aerodynamic loads.
     """
@@ -318,7 +322,7 @@ def parse_aero_section(section, fragment=None, base_dir: Path | None = None, pro
         if _bool(s, "rate_damping", name) and table.damping is None:
             raise _err("[aero] rate_damping", f"the table {path} has no damping derivatives")
         if fragment is not None:
-            table = moments_about_center_of_mass(table, fragment.mass.center_of_mass_m)
+            table = table_for_fragment(table, fragment)
         return table
     # newtonian
     from fragmodel.aero.build import build_table
@@ -344,46 +348,6 @@ def parse_aero_section(section, fragment=None, base_dir: Path | None = None, pro
                  symmetry=symmetry, options=options or None,
                  reference_area_m2=_number(s, "reference_area_m2", name, positive=True),
                  reference_length_m=_number(s, "reference_length_m", name, positive=True), progress=progress)
-
-
-#: A table's moment centre closer than this to the centre of mass (relative to L_r) is taken as
-#: the centre of mass (rounding of a table written for this fragment).
-MOMENT_CENTER_RTOL = 1e-9
-
-
-def moments_about_center_of_mass(table, center_of_mass_m):
-    """The table with its moment coefficients taken about the centre of mass.
-
-    The flight integrates moments about the centre of mass (eq. 3.11). A table whose
-    ``moment_center_m`` (in the mesh's axes) is another point P gives
-    ``M_cm = M_P + (r_P - r_cm) x F``, so ``C_M,cm = C_M,P + ((r_P - r_cm) / L_r) x C_F``; the
-    rate derivatives transfer the same way (the relation is linear). Returns ``table`` itself
-    when the points agree to ``MOMENT_CENTER_RTOL * L_r``.
-
-    Parameters
-    ----------
-    table : CoefficientTable
-    center_of_mass_m : (3,) float, m, in the same (mesh) axes as ``table.moment_center_m``
-    """
-    import dataclasses
-
-    com = np.asarray(center_of_mass_m, dtype=float).reshape(-1)
-    if com.shape != (3,) or not np.all(np.isfinite(com)):
-        raise ValueError(f"center_of_mass_m must be 3 finite numbers, got {center_of_mass_m!r}")
-    arm = (np.asarray(table.moment_center_m, dtype=float) - com) / table.reference_length_m
-    if np.max(np.abs(arm)) <= MOMENT_CENTER_RTOL:
-        return table
-    coef = table.coefficients.copy()
-    coef[..., 3:6] += np.cross(arm, coef[..., 0:3])
-    damping = None
-    if table.damping is not None:
-        damping = table.damping.copy()
-        # (..., 6, 3): rows are coefficients, columns the body rates p, q, r
-        damping[..., 3:6, :] += np.cross(arm, damping[..., 0:3, :], axisa=-1, axisb=-2, axisc=-2)
-    flags = dict(table.flags)
-    flags["moments_transferred_from_m"] = [float(x) for x in table.moment_center_m]
-    return dataclasses.replace(table, coefficients=coef, damping=damping, moment_center_m=com.copy(),
-                               flags=flags)
 
 
 def parse_initial_section(section) -> InitialState:

@@ -162,11 +162,14 @@ def import_csv(
     """Validate a CSV table (``fragmodel.aero.csvio`` format) and store it as a ready database.
 
     ``mach`` is needed when the file has no mach column; the reference values override the file's.
-    The same bytes (and overrides) for the same fragment return the existing database.
+    The same bytes (and overrides) for the same fragment return the existing database. The
+    stored table has its moments about the fragment's centre of mass
+    (``fragmodel.aero.table_for_fragment``: a file's ``moment_center_m``, or the mesh origin when
+    the file gives none, is moved there), as ``fragmodel fly`` flies the same file.
     """
     import hashlib
 
-    from fragmodel.aero import CoefficientTable
+    from fragmodel.aero import CoefficientTable, table_for_fragment
 
     if not data:
         raise Invalid(f"{filename}: empty file", field="file")
@@ -179,6 +182,8 @@ def import_csv(
             )
         except (ValueError, KeyError, UnicodeDecodeError) as exc:
             raise Invalid(str(exc).replace(str(path), filename), field="file") from None
+    masses = fragments.science_fragment(fragment=fragment, blobs=None, mesh=False)
+    table = table_for_fragment(table, masses, warn=False)  # the warning goes into row.warnings
     digest = input_hash(
         "aero/import",
         {
@@ -216,7 +221,8 @@ def table_warnings(table) -> list[dict]:
     """What a user of the table should know, from its ``flags``, counted per kind:
     ``subsonic_extrapolated`` (Mach numbers scaled by the blunt-body drag law instead of computed),
     ``pole_rows_averaged`` (a file's values along a pole row disagreed and were averaged),
-    ``moments_transferred`` (moments moved from the file's moment centre to the centre of mass)."""
+    ``moment_center_assumed`` (a CSV without a moment centre, read as the mesh origin, which is not
+    the centre of mass: its moments were transferred on that assumption)."""
     flags = table.flags or {}
     out = []
     extrapolated = [float(m) for m in flags.get("subsonic_extrapolated_mach", []) or []]
@@ -245,21 +251,18 @@ def table_warnings(table) -> list[dict]:
             }
         )
     moved = flags.get("moments_transferred_from_m")
-    if moved is not None:
-        default = bool(flags.get("moment_center_defaulted"))
+    if moved is not None and flags.get("moment_center_defaulted"):
+        com = [round(float(x), 9) for x in table.moment_center_m]
         out.append(
             {
-                "kind": "moments_transferred",
+                "kind": "moment_center_assumed",
                 "count": 1,
                 "from_m": [float(x) for x in moved],
                 "to_m": [float(x) for x in table.moment_center_m],
-                "message": "moments were transferred to the fragment's centre of mass "
-                f"{[round(float(x), 9) for x in table.moment_center_m]} m from "
-                + (
-                    "the mesh origin (the CSV has no '# moment_center_m' line, which means the origin)"
-                    if default
-                    else f"the file's moment centre {[round(float(x), 9) for x in moved]} m"
-                ),
+                "message": "the CSV has no '# moment_center_m' line, which means the mesh origin "
+                f"{[round(float(x), 9) for x in moved]} m; that is not the fragment's centre of mass "
+                f"{com} m, so the moments were transferred from the origin (add the line if the solver "
+                "used another point)",
             }
         )
     return out
@@ -314,7 +317,8 @@ def list_databases(*, session: Session, fragment_id: int, offset: int, limit: in
 
 
 def load_table(*, blobs: BlobStore, row: AeroDatabase):
-    """The ``CoefficientTable`` of a ready database (Conflict if it is not ready)."""
+    """The ``CoefficientTable`` of a ready database (Conflict if it is not ready), as stored: fly
+    it through ``fragmodel.aero.table_for_fragment`` (the ensembles service does)."""
 
     if row.status != "ready" or not row.table_sha256:
         raise Conflict(

@@ -193,15 +193,20 @@ def check_flight(spec) -> None:
 
 
 def _science(*, session: Session, blobs: BlobStore, ensemble: Ensemble, n: int | None = None):
+    from fragmodel.aero import table_for_fragment
     from fragmodel.ensemble.spec import EnsembleSpec
 
     fragment = session.get(Fragment, ensemble.fragment_id)
+    science = fragments.science_fragment(fragment=fragment, blobs=blobs)
     table = None
     if ensemble.aero_database_id is not None:
         table = aero.load_table(blobs=blobs, row=session.get(AeroDatabase, ensemble.aero_database_id))
+        # moments about this fragment's centre of mass, as `fragmodel fly` flies a table (a no-op
+        # for computed tables and for imports stored since issue 9, which are moved at import)
+        table = table_for_fragment(table, science, warn=False)
     d = dict(ensemble.spec)
     d["n"] = int(n or ensemble.n_requested)
-    return EnsembleSpec.from_dict(d, fragments.science_fragment(fragment=fragment, blobs=blobs), table)
+    return EnsembleSpec.from_dict(d, science, table)
 
 
 def _enqueue_batches(*, session: Session, ensemble: Ensemble, start: int, stop: int, batch: int) -> list[int]:
