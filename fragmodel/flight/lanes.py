@@ -68,7 +68,7 @@ from fragmodel.flight.state import (
 
 __all__ = ["DEFAULT_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
 
-DEFAULT_LANES = 16  # chosen by bench/bench_lanes.py (docs/benchmarks.md, issue 13)
+DEFAULT_LANES = 32  # chosen by bench/bench_lanes.py --lanes-sweep (docs/benchmarks.md, issue 13)
 
 
 def _enable_noalias_option() -> bool:
@@ -466,13 +466,45 @@ def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
 
 
 @nb.njit(**_LANE_LEAF)
-def _finite(Y1, F1, OK, w):
+def _lane_screen(Y1, F1, T0, SL, NEXTX, FLAG, w, h, active, thresholds, start_alt, max_steps):
+    """Flag the lanes that need the per-lane pass after a step (FLAG 1: a non-finite state or
+    derivative, an event function <= 0 at the step's end, a drift station passed, or the step
+    limit reached); advance time and step count of the others. The event functions are
+    ``_event_value``'s expressions, so a lane is flagged exactly when the scalar kernel would
+    act on it."""
+    on0 = active[0]
+    on1 = active[1]
+    on2 = active[2]
+    on3 = active[3]
+    on4 = active[4]
+    th0 = thresholds[0]
+    th1 = thresholds[1]
+    th2 = thresholds[2]
+    th4 = thresholds[4]
     for l in range(w):
-        OK[l] = 1
+        FLAG[l] = 0
     for c in range(STATE_SIZE):
         for l in range(w):
             good = math.isfinite(Y1[c, l]) and math.isfinite(F1[c, l])
-            OK[l] = OK[l] if good else 0
+            FLAG[l] = FLAG[l] if good else 1
+    for l in range(w):
+        t1 = T0[l] + h
+        x = Y1[IX, l]
+        hit = x >= NEXTX[l] or SL[l] + 1 >= max_steps
+        if on0:
+            hit = hit or Y1[IVX, l] - th0 <= 0.0
+        if on1:
+            hit = hit or math.sqrt(Y1[IVX, l] ** 2 + Y1[IVY, l] ** 2 + Y1[IVZ, l] ** 2) - th1 <= 0.0
+        if on2:
+            hit = hit or th2 - x <= 0.0
+        if on3:
+            hit = hit or start_alt + Y1[IZ, l] <= 0.0
+        if on4:
+            hit = hit or th4 - t1 <= 0.0
+        flag = FLAG[l] if not hit else 1
+        FLAG[l] = flag
+        T0[l] = T0[l] if flag else t1
+        SL[l] = SL[l] if flag else SL[l] + 1
 
 
 @nb.njit(**_LANE_LEAF)
@@ -545,8 +577,10 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
     CC = np.zeros((8 * nc, kl))
     CBASE = np.full(kl, -1, dtype=np.int64)
     CL = np.zeros(kl, dtype=np.int64)
-    OK = np.zeros(kl, dtype=np.int64)
+    FLAG = np.zeros(kl, dtype=np.int64)
     DONE = np.zeros(kl, dtype=np.int64)
+    SL = np.zeros(kl, dtype=np.int64)
+    NEXTX = np.zeros(kl)
     T0 = np.zeros(kl)
     MEM = np.zeros(kl, dtype=np.int64)
     # constant atmosphere: one evaluation serves every lane (it does not depend on altitude)
@@ -604,6 +638,8 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
             T0[l] = t0
             CL[l] = 0
             CBASE[l] = -1
+            SL[l] = steps[i]
+            NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
             for c in range(STATE_SIZE):
                 Y0[c, l] = y0[c]
                 F0[c, l] = f0[c]
@@ -633,16 +669,23 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
         _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
                           na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
                           atm_layers, std_atm, gravity)
-        _finite(Y1, F1, OK, w)
+        _lane_screen(Y1, F1, T0, SL, NEXTX, FLAG, w, h, active, thresholds, start_alt, max_steps)
         lane_steps += w
         # ------------------------------------------------------------ events, stations, per lane
         # Y1/F1 become the lanes' new states (then Y0 <-> Y1 swap); a lane that stops gets its
         # stop state (located event) or keeps its old one (failed step) written into Y1/F1.
         any_done = False
         for l in range(w):
-            i = MEM[l]
             DONE[l] = 0
-            if OK[l] == 0:
+        for l in range(w):
+            if FLAG[l] == 0:
+                continue  # time and step count advanced by _lane_screen
+            i = MEM[l]
+            finite = True
+            for c in range(STATE_SIZE):
+                if not (math.isfinite(Y1[c, l]) and math.isfinite(F1[c, l])):
+                    finite = False
+            if not finite:
                 status[i] = STOP_FAILED  # the state stays the one before the failed step
                 for c in range(STATE_SIZE):
                     Y1[c, l] = Y0[c, l]
@@ -699,7 +742,8 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 K._interpolate(K.METHOD_RK4, th, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
                 K._record_station(st_out, i, j, t0 + th * h, ybuf)
                 next_station[i] += 1
-            steps[i] += 1
+            NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
+            SL[l] += 1
             if hit >= 0:
                 T0[l] = t0 + theta_end * h
                 clamps[i] += K.derivatives(ytmp, f0, mass[i], inertia[i], inv_inertia[i], area[i],
@@ -713,7 +757,7 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 any_done = True
             else:
                 T0[l] = t1
-                if steps[i] >= max_steps:
+                if SL[l] >= max_steps:
                     status[i] = STOP_MAX_STEPS
                     DONE[l] = 1
                     any_done = True
@@ -733,6 +777,7 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 f[i, c] = F0[c, l]
             t[i] = T0[l]
             clamps[i] += CL[l]
+            steps[i] = SL[l]
             last = w - 1
             if l != last:
                 MEM[l] = MEM[last]
@@ -740,6 +785,8 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 CL[l] = CL[last]
                 CBASE[l] = -1
                 DONE[l] = DONE[last]
+                SL[l] = SL[last]
+                NEXTX[l] = NEXTX[last]
                 for c in range(STATE_SIZE):
                     Y0[c, l] = Y0[c, last]
                     F0[c, l] = F0[c, last]
