@@ -1,0 +1,178 @@
+"""A client generated from the running server's /openapi.json with openapi-python-client must
+build, install into a fresh virtual environment and run a workflow: create a fragment (mesh
+upload), a coefficient table and an ensemble, wait, read members and a figure (PNG bytes).
+
+openapi-python-client 0.29 handles only JSON, text and ``application/octet-stream`` bodies, so the
+generator is told (its documented ``content_type_overrides`` setting) to read ``image/png`` and
+Parquet as bytes; the document itself declares them as binary strings. Takes ~30 s (most of it
+pip installing httpx and attrs into the new environment, from the wheel cache when warm).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import httpx
+import pytest
+
+from tests.client.embedded import REPO, EmbeddedServer
+from tests.conftest import on_ci
+
+GENERATOR_CONFIG = """\
+content_type_overrides:
+  image/png: application/octet-stream
+  application/vnd.apache.parquet: application/octet-stream
+"""
+
+WORKFLOW = textwrap.dedent(
+    """
+    import json, sys, time
+    from fragment_trajectory_catalogue_client import AuthenticatedClient, Client
+    from fragment_trajectory_catalogue_client.api.aero_databases import (
+        create_aero_database, get_aero_database)
+    from fragment_trajectory_catalogue_client.api.ensembles import (
+        create_ensemble, get_ensemble, get_figure, list_members)
+    from fragment_trajectory_catalogue_client.api.fragments import create_fragment, get_fragment
+    from fragment_trajectory_catalogue_client.models import (
+        AeroDatabaseCreate, CreateFragmentFilesBody, EnsembleCreate, ErrorBody)
+    from fragment_trajectory_catalogue_client.models.create_fragment_files_body_length_unit import (
+        CreateFragmentFilesBodyLengthUnit)
+    from fragment_trajectory_catalogue_client.types import File
+
+    base, key, mesh = sys.argv[1:4]
+    out = {}
+    anon = Client(base_url=base)
+    denied = create_fragment.sync_detailed(client=anon, body=CreateFragmentFilesBody(
+        mesh=File(payload=open(mesh, "rb"), file_name="f.stl"),
+        length_unit=CreateFragmentFilesBodyLengthUnit.MM, density_kg_m3=7850.0))
+    out["anonymous_status"] = denied.status_code.value
+    out["anonymous_error"] = denied.parsed.error.code if isinstance(denied.parsed, ErrorBody) else None
+
+    c = AuthenticatedClient(base_url=base, token=key, prefix="", auth_header_name="X-API-Key", timeout=60)
+    r = create_fragment.sync_detailed(client=c, body=CreateFragmentFilesBody(
+        mesh=File(payload=open(mesh, "rb"), file_name="rod-15mm.stl"),
+        length_unit=CreateFragmentFilesBodyLengthUnit.MM, density_kg_m3=7850.0, name="generated"))
+    out["fragment_status"] = r.status_code.value
+    frag = r.parsed
+    out["mass_kg"] = frag.mass_kg
+    out["fragment_name"] = get_fragment.sync(frag.id, client=c).name
+
+    table = create_aero_database.sync(frag.id, client=c, body=AeroDatabaseCreate.from_dict(
+        {"mach": [3.0], "step_deg": 30.0}))
+    t0 = time.monotonic()
+    while table.status not in ("ready", "failed") and time.monotonic() - t0 < 120:
+        time.sleep(0.3)
+        table = get_aero_database.sync(frag.id, table.id, client=c)
+    out["table_status"] = table.status
+
+    ens = create_ensemble.sync(client=c, body=EnsembleCreate.from_dict({
+        "fragment_id": frag.id, "aero_database_id": table.id, "n": 6, "seed": 2,
+        "stop": {"horizontal_speed_m_s": 1500.0}}))
+    t0 = time.monotonic()
+    while ens.status not in ("done", "failed") and time.monotonic() - t0 < 120:
+        time.sleep(0.3)
+        ens = get_ensemble.sync(ens.id, client=c)
+    out["ensemble_status"], out["n_done"] = ens.status, ens.n_done
+    members = list_members.sync(ens.id, client=c, limit=50)
+    out["members"] = [m.member_index for m in members.data]
+    out["distance_m"] = [m.distance_m for m in members.data]
+    png = get_figure.sync(ens.id, "distance_histogram", client=c)
+    data = png.payload.read()
+    out["png_signature"] = data[:8].hex()
+    out["png_bytes"] = len(data)
+    missing = get_figure.sync_detailed(ens.id, "no_such_figure", client=c)
+    out["missing_figure"] = [missing.status_code.value, missing.parsed.error.code]
+    print(json.dumps(out))
+    """
+)
+
+
+def _work_around_unset_import(root) -> set[str]:
+    """openapi-python-client 0.29 bug (issue #1451, fix proposed in PR #1478): an operation whose
+    REQUIRED request body has several content types (POST /fragments: multipart mesh upload or
+    JSON mass properties) is annotated ``| Unset = UNSET`` without importing ``Unset``, so the
+    module fails with NameError. The document is right (the body is required); add the import to
+    exactly the modules that use the name without importing it, and return their names."""
+    patched = set()
+    for path in root.rglob("api/**/*.py"):
+        text = path.read_text()
+        if "| Unset" in text and "import Unset" not in text and ", Unset" not in text:
+            path.write_text(text.replace("from ...types import ", "from ...types import Unset, ", 1))
+            patched.add(path.name)
+    return patched
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    srv = EmbeddedServer(tmp_path_factory.mktemp("gen")).start()
+    yield srv
+    srv.stop()
+
+
+def test_generated_client_builds_installs_and_works(server, tmp_path):
+    generator = shutil.which("openapi-python-client", path=str(REPO / ".venv" / "bin")) or shutil.which(
+        "openapi-python-client"
+    )
+    if generator is None:
+        msg = "openapi-python-client is not installed (pip install -e '.[dev]')"
+        if on_ci():
+            pytest.fail("CI=true: " + msg)
+        pytest.skip(msg)
+    spec = tmp_path / "openapi.json"
+    spec.write_text(httpx.get(server.url + "/openapi.json").text)
+    (tmp_path / "config.yaml").write_text(GENERATOR_CONFIG)
+    gen = subprocess.run(
+        [
+            generator,
+            "generate",
+            "--path",
+            str(spec),
+            "--output-path",
+            str(tmp_path / "gen"),
+            "--meta",
+            "setup",
+            "--config",
+            str(tmp_path / "config.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert gen.returncode == 0, gen.stdout + gen.stderr
+    assert "Warning" not in gen.stdout, f"the generator dropped parts of the API:\n{gen.stdout}"
+    patched = _work_around_unset_import(tmp_path / "gen")
+    assert patched <= {"create_fragment.py"}, f"generator bug #1451 hit more operations: {patched}"
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    pip = subprocess.run(
+        [
+            str(venv / "bin" / "pip"),
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            str(tmp_path / "gen"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert pip.returncode == 0, f"the generated client does not install:\n{pip.stdout}\n{pip.stderr}"
+    mesh = REPO / "examples" / "manifest" / "meshes" / "rod-15mm.stl"
+    run = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", WORKFLOW, server.url, server.key, str(mesh)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["anonymous_status"] == 401 and out["anonymous_error"] == "unauthorized", out
+    assert out["fragment_status"] == 201 and out["fragment_name"] == "generated", out
+    assert out["table_status"] == "ready" and out["ensemble_status"] == "done" and out["n_done"] == 6, out
+    assert out["members"] == list(range(6)) and all(d > 0 for d in out["distance_m"]), out
+    assert out["png_signature"] == "89504e470d0a1a0a" and out["png_bytes"] > 5000, out
+    assert out["missing_figure"] == [404, "not_found"], out

@@ -1,0 +1,117 @@
+"""The OpenAPI document as a contract for generated clients (checked in-process, no server):
+a PEP 440 version, the API-key security scheme, short unique operation ids, binary bodies
+declared as such, and every status an operation can answer declared with the error body."""
+
+from __future__ import annotations
+
+import pytest
+from packaging.version import Version
+
+METHODS = ("get", "post", "put", "patch", "delete")
+ERROR_REF = "#/components/schemas/ErrorBody"
+
+
+def _doc(tmp_path, **settings):
+    from services.api.app import create_app
+    from services.catalog.settings import Settings
+
+    s = Settings(database_url=f"sqlite:///{tmp_path}/c.sqlite3", blob_dir=str(tmp_path / "b"), **settings)
+    return create_app(s, start_runner=False).openapi()
+
+
+@pytest.fixture(scope="module")
+def doc(tmp_path_factory):
+    return _doc(tmp_path_factory.mktemp("oa"))
+
+
+def _ops(doc):
+    for path, ops in doc["paths"].items():
+        for method, op in ops.items():
+            if method in METHODS:
+                yield path, method, op
+
+
+def test_version_is_pep440_and_model_version_stays_visible(doc):
+    from services.catalog.hashing import MODEL_VERSION
+
+    Version(doc["info"]["version"])  # raises InvalidVersion for 'fragmodel-0.1.0+catalog1'
+    assert MODEL_VERSION in doc["info"]["description"]
+    assert doc["paths"]["/version"]["get"]["responses"]["200"]
+
+
+def test_api_key_scheme_required_on_writes_optional_on_open_reads(doc, tmp_path):
+    scheme = doc["components"]["securitySchemes"]["APIKeyHeader"]
+    assert scheme == {**scheme, "type": "apiKey", "in": "header", "name": "X-API-Key"}
+    for path, method, op in _ops(doc):
+        params = [p["name"].lower() for p in op.get("parameters", [])]
+        assert "x-api-key" not in params, f"{method} {path}: the key is a parameter, not the scheme"
+        if path in ("/health", "/version"):
+            assert "security" not in op and "401" not in op["responses"], (method, path)
+        elif method == "get":
+            assert op["security"] == [{}, {"APIKeyHeader": []}], (method, path, op.get("security"))
+        else:
+            assert op["security"] == [{"APIKeyHeader": []}], (method, path, op.get("security"))
+            assert "401" in op["responses"], (method, path)
+    locked = _doc(tmp_path, require_api_key_for_reads=True)
+    reads = [op for p, m, op in _ops(locked) if m == "get" and p not in ("/health", "/version")]
+    assert reads and all(op["security"] == [{"APIKeyHeader": []}] for op in reads)
+
+
+def test_operation_ids_short_unique_and_named_after_the_function(doc):
+    ids = [op["operationId"] for _, _, op in _ops(doc)]
+    assert len(ids) == len(set(ids)), sorted(ids)
+    for oid in ids:
+        assert oid.isidentifier() and "__" not in oid and len(oid) <= 32, oid
+    expected = {
+        (
+            "get",
+            "/fragments/{fragment_id}/aero-databases/{aero_database_id}/coefficients",
+        ): "get_coefficients",
+        ("post", "/ensembles"): "create_ensemble",
+        ("post", "/fragments"): "create_fragment",
+        ("get", "/ensembles/{ensemble_id}/figures/{name}.png"): "get_figure",
+        ("get", "/catalogue/summary"): "catalogue_summary",
+    }
+    for (method, path), oid in expected.items():
+        assert doc["paths"][path][method]["operationId"] == oid
+
+
+def test_binary_and_text_bodies_are_declared(doc):
+    def content(path, method="get", status="200"):
+        return doc["paths"][path][method]["responses"][status]["content"]
+
+    assert content("/ensembles/{ensemble_id}/figures/{name}.png")["image/png"]["schema"] == {
+        "type": "string",
+        "format": "binary",
+    }
+    members = content("/ensembles/{ensemble_id}/members")
+    assert members["text/csv"]["schema"] == {"type": "string"}
+    assert members["application/vnd.apache.parquet"]["schema"]["format"] == "binary"
+    assert (
+        content("/fragments/{fragment_id}/mesh")["application/octet-stream"]["schema"]["format"] == "binary"
+    )
+    coeff = content("/fragments/{fragment_id}/aero-databases/{aero_database_id}/coefficients")
+    assert coeff["text/csv"]["schema"] == {"type": "string"}
+
+
+def test_every_answerable_error_is_declared_with_the_error_body(doc):
+    for path, method, op in _ops(doc):
+        r = op["responses"]
+        need = {"422", "503"}
+        if "{" in path:
+            need.add("404")
+        body = (op.get("requestBody") or {}).get("content", {})
+        if method in ("post", "patch", "put"):
+            need.add("413")
+        if "application/json" in body:
+            need.add("415")
+        if "multipart/form-data" in body:
+            need.add("400")
+        if method != "get":
+            need.add("409")
+        missing = need - set(r)
+        assert not missing, f"{method} {path} does not declare {sorted(missing)}"
+        for status in need:
+            schema = r[status]["content"]["application/json"]["schema"]
+            want = "#/components/schemas/Health" if (path, status) == ("/health", "503") else ERROR_REF
+            assert schema == {"$ref": want}, (method, path, status, schema)  # /health: same body on 503
