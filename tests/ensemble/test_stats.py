@@ -94,6 +94,18 @@ def test_bootstrap_is_seeded_and_covers_truth():
     # the interval width of the median ~ 2 * 1.96 * 1.2533/sqrt(n) = 0.245
     w = a["median"]["high"] - a["median"]["low"]
     assert 0.12 < w < 0.40, f"median interval width {w} near the asymptotic 0.245"
+    # the level itself: neither check above tells a 90 % interval from a 95 % one (a 90 % interval
+    # covers 54 of 60 and is 0.84 times as wide). The percentile bootstrap of the MEAN of a
+    # normal sample is the normal-theory interval mean +- z s / sqrt(n) (s with 1/n, as the
+    # resamples use), so its width over 2 z_0.975 s / sqrt(n) is 1 at 95 % and
+    # z_0.95 / z_0.975 = 0.839 at 90 %. Bar +-5 %: the Monte Carlo error of the 2.5 % and
+    # 97.5 % quantiles of 4000 resamples is ~2 % of the width.
+    m = bootstrap_quantiles(x, seed=3, n_resamples=4000)["mean"]
+    ratio = (m["high"] - m["low"]) / (2 * 1.959964 * x.std() / np.sqrt(x.size))
+    assert ratio == pytest.approx(1.0, abs=0.05), f"mean interval is {ratio:.3f} of the 95 % normal width"
+    m90 = bootstrap_quantiles(x, seed=3, n_resamples=4000, confidence=0.90)["mean"]
+    ratio90 = (m90["high"] - m90["low"]) / (2 * 1.959964 * x.std() / np.sqrt(x.size))
+    assert ratio90 == pytest.approx(1.644854 / 1.959964, abs=0.05), f"90 % interval ratio {ratio90:.3f}"
     with pytest.raises(ValueError, match="confidence"):
         bootstrap_quantiles(x, confidence=1.5)
 

@@ -24,7 +24,10 @@ PUBLISHED = {
 def test_us1976_against_published_table(z):
     t, p, rho = PUBLISHED[z]
     got = us1976(z)
-    rel = 5e-4  # the table's printed digits
+    # 1e-4: the table prints 5-6 significant digits (rounding <= 5e-5 relative; the correct model is
+    # within 7e-5 everywhere here). 5e-4 passed the constant atmosphere's R = 287.097 J/(kg K) in
+    # place of the standard's R*/M0 = 287.0529 (errors up to 2.8e-4).
+    rel = 1e-4
     assert float(got["temperature_k"]) == pytest.approx(t, rel=rel), f"T at {z} m"
     assert float(got["pressure_pa"]) == pytest.approx(p, rel=rel), f"p at {z} m"
     assert float(got["density_kg_m3"]) == pytest.approx(rho, rel=rel), f"rho at {z} m"

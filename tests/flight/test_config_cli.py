@@ -147,12 +147,49 @@ def test_table_path_resolves_against_the_config_folder(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["aero"] == "CoefficientTable"
 
 
-@pytest.mark.parametrize("name", ["fly-constant.toml", "fly-example.toml"])
-def test_shipped_examples_run(name, capsys):
-    assert main(["fly", str(REPO / "examples" / name), "--json"]) == 0
+def test_shipped_constant_example_is_eq_c8(capsys):
+    """examples/fly-constant.toml: one drag coefficient, so the distance to 1 km/s is eq. C.8,
+    m / b ln(2.5) with b = 0.5 C_D rho A (a 50-400 m window passed a factor of 2)."""
+    assert main(["fly", str(REPO / "examples" / "fly-constant.toml"), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["stop_reason"] == "horizontal_speed"
-    assert 50.0 < out["distance_m"] < 400.0, "a 45 g fragment slows to 1 km/s within ~100-200 m"
+    b = 0.5 * 1.0 * (101325.0 / (287.097 * 298.0)) * 6.6e-4
+    assert out["distance_m"] == pytest.approx(0.045 / b * np.log(2.5), rel=1e-7), (
+        "eq. C.8 (1e-7: the issue's closed-form bar; RK4 at 1e-5 s is exact to ~1e-15 here)")
+
+
+def test_shipped_table_example_is_the_library_flight(capsys):
+    """examples/fly-example.toml flies what the library flies for the same fragment, table,
+    attitude and stops, written here without the config parser: the bundled fragment's own
+    Newtonian table (Mach 2.5/4/7.5, 5 degrees), yaw/pitch/roll 30/-20/75 degrees (eq. 2.1),
+    no spin, RK4 at 1e-5 s, bit for bit. And whatever the attitude, its path length lies between
+    the 1DOF distances with the table's largest and smallest drag coefficient (side forces do no
+    work), so downrange distance (<= path length) is under the minimum-drag bound."""
+    from fragmodel.aero import build_table
+    from fragmodel.aero.derived import drag_extrema
+    from fragmodel.flight import Body, FlightConfig, InitialState, IntegratorConfig, StopConditions, fly
+    from fragmodel.frames import matrix_to_quat
+    from fragmodel.geometry import example_fragment
+
+    assert main(["fly", str(REPO / "examples" / "fly-example.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["stop_reason"] == "horizontal_speed"
+    frag = example_fragment()
+    table = build_table(frag, [2.5, 4.0, 7.5], 5.0)
+    c_inertial_of_body = rotation_matrix_ypr(*np.deg2rad([30.0, -20.0, 75.0])).T
+    initial = InitialState(np.zeros(3), np.array([2500.0, 0.0, 0.0]), matrix_to_quat(c_inertial_of_body),
+                           np.zeros(3))
+    config = FlightConfig(stops=StopConditions(horizontal_speed_m_s=1000.0, time_s=1.0),
+                          integrator=IntegratorConfig(method="rk4", dt_s=1e-5),
+                          drift_stations_m=(20.0, 40.0, 60.0, 80.0, 100.0))
+    ref = fly(Body(frag.mass.mass_kg, frag.mass.inertia_kg_m2), table, initial, config)
+    assert out["distance_m"] == ref.distance_m and out["time_s"] == ref.time_s, (out["distance_m"], ref)
+    assert out["position_m"] == list(ref.position_m)
+    rho = 101325.0 / (287.097 * 298.0)
+    cd_min = min(drag_extrema(table, k)[0][0] for k in range(table.mach.size))
+    s_max = frag.mass.mass_kg / (0.5 * rho * cd_min * table.reference_area_m2) * np.log(
+        2500.0 / out["final_speed_m_s"])
+    assert 0.0 < out["distance_m"] < s_max, (out["distance_m"], s_max)
 
 
 def test_parser_refuses_garbage_with_value_errors_only():

@@ -77,7 +77,16 @@ def test_build_table_in_chunks_matches_the_direct_build(client, box_fragment, se
         ({"method": "newtonian", "mach": [3.0], "step_deg": 7.0}, "step_deg"),
         ({"method": "newtonian", "mach": [-2.0]}, "mach"),
         ({"method": "newtonian", "mach": [3.0], "options": {"gamma": 9}}, "gamma"),
-        ({"method": "newtonian", "mach": [3.0], "options": {"gamma": "heavy"}}, ""),
+        pytest.param(
+            {"method": "newtonian", "mach": [3.0], "options": {"gamma": "heavy"}},
+            "gamma",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="found by giving this case a needle (it had ''): the message is Python's "
+                "\"'<' not supported between instances of 'float' and 'str'\" and does not name gamma "
+                "(NewtonianOptions.__post_init__ compares before checking the type); issue 9 report",
+            ),
+        ),
         ({"method": "newtonian", "mach": [3.0], "options": {"no_such_option": 1}}, "no_such_option"),
         # a grid whose planning alone would exhaust the server's memory (it was OOM-killed)
         ({"method": "newtonian", "mach": [3.0], "step_deg": 0.01}, "step_deg"),
@@ -86,6 +95,7 @@ def test_build_table_in_chunks_matches_the_direct_build(client, box_fragment, se
     ],
 )
 def test_bad_build_requests_are_422(client, box_fragment, body, needle):
+    assert needle, "an empty needle is in every message: name the field the error must mention"
     r = client.post(f"/fragments/{box_fragment['id']}/aero-databases", json=body)
     assert r.status_code == 422, r.text
     assert needle in r.json()["error"]["message"], r.json()

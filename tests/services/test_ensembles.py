@@ -169,15 +169,16 @@ def test_extension_keeps_the_first_members(client, fragment):
         ({"options": {"drift_station_m": [10.0]}}, 422, "drift_station_m"),
         ({"sampling": {"initial": {"speed": 3}}}, 422, "sampling.initial"),
         ({"options": {"environment": {"temperature": 300}}}, 422, "temperature"),
-        ({"options": {"drift_stations_m": "far"}}, 422, ""),
+        ({"options": {"drift_stations_m": "far"}}, 422, "drift_stations_m"),
         ({"options": {"history_every": "often"}}, 422, "often"),
-        ({"sampling": {"speed_sigma_m_s": "lots"}}, 422, ""),
-        ({"stop": {"time_s": [1, 2]}}, 422, ""),
+        ({"sampling": {"speed_sigma_m_s": "lots"}}, 422, "speed_sigma_m_s"),
+        ({"stop": {"time_s": [1, 2]}}, 422, "time_s"),
         ({"fragment_id": 999999}, 404, "fragment"),
         ({"aero": None, "aero_database_id": 999999}, 404, "aero database"),
     ],
 )
 def test_bad_ensembles(client, fragment, over, status, needle):
+    assert needle, "an empty needle is in every message: name the field the error must mention"
     r = client.post("/ensembles", json=_body(fragment, **over))
     assert r.status_code == status, r.text
     assert needle in r.json()["error"]["message"], r.json()
