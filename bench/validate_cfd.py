@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import shutil
 import sys
 import tempfile
@@ -75,29 +76,36 @@ def _grading(first: float, length: float, n: int) -> float:
 
 
 def cylinder_mesh(workdir: Path, d_m: float, far_d: float, first_cell_m: float, n_theta: int, n_r: int,
-                  span_m: float) -> bytes:
-    """O-grid around a circular cylinder (axis z), one cell thick, archived like a 3D mesh."""
+                  span_m: float, half: bool = False) -> bytes:
+    """O-grid around a circular cylinder (axis z), one cell thick, archived like a 3D mesh.
+
+    Blocks span 90 degrees each, corners at 0, 90, 180, 270 degrees; ``half`` keeps the two
+    blocks of y >= 0 with a ``symmetry`` patch (symmetryPlane) on y = 0, which forbids an
+    antisymmetric (shedding) wake.
+    """
     r1, r2 = 0.5 * d_m, far_d * d_m
     case = Path(workdir) / "cylmesh"
     (case / "system").mkdir(parents=True, exist_ok=True)
-    ang = np.deg2rad([45.0, 135.0, 225.0, 315.0])
+    nq = 2 if half else 4
+    ncorner = nq + 1 if half else 4
+    ang = np.deg2rad(90.0 * np.arange(ncorner))
     verts = []
     for z in (0.0, span_m):
         for r in (r1, r2):
             for a in ang:
                 verts.append((r * math.cos(a), r * math.sin(a), z))
 
-    def vid(layer, outer, q):  # layer 0/1 (z), outer 0/1, quadrant vertex 0..3
-        return layer * 8 + outer * 4 + (q % 4)
+    def vid(layer, outer, q):  # layer 0/1 (z), outer 0/1 (far field), corner q
+        return layer * 2 * ncorner + outer * ncorner + (q % ncorner)
 
     g = _grading(first_cell_m, r2 - r1, n_r)
     nt = n_theta // 4
-    blocks, edges, wall, far, empty = [], [], [], [], []
-    for q in range(4):
+    blocks, edges, wall, far, empty, sym = [], [], [], [], [], []
+    for q in range(nq):
         a, b = q, q + 1
         blocks.append(f"hex ({vid(0,0,a)} {vid(0,1,a)} {vid(0,1,b)} {vid(0,0,b)} {vid(1,0,a)} {vid(1,1,a)} "
                       f"{vid(1,1,b)} {vid(1,0,b)}) ({n_r} {nt} 1) simpleGrading ({g!r} 1 1)")
-        mid = 0.5 * (ang[q] + (ang[(q + 1) % 4] if q < 3 else ang[0] + 2 * math.pi))
+        mid = math.radians(90.0 * q + 45.0)
         for layer, z in ((0, 0.0), (1, span_m)):
             for outer, r in ((0, r1), (1, r2)):
                 edges.append(f"arc {vid(layer,outer,a)} {vid(layer,outer,b)} "
@@ -106,8 +114,12 @@ def cylinder_mesh(workdir: Path, d_m: float, far_d: float, first_cell_m: float, 
         far.append(f"({vid(0,1,a)} {vid(0,1,b)} {vid(1,1,b)} {vid(1,1,a)})")
         empty.append(f"({vid(0,0,a)} {vid(0,0,b)} {vid(0,1,b)} {vid(0,1,a)})")
         empty.append(f"({vid(1,0,a)} {vid(1,1,a)} {vid(1,1,b)} {vid(1,0,b)})")
+    if half:
+        for q in (0, nq):
+            sym.append(f"({vid(0,0,q)} {vid(0,1,q)} {vid(1,1,q)} {vid(1,0,q)})")
     nl = "\n    "
     head = "FoamFile { version 2.0; format ascii; class dictionary; object blockMeshDict; }"
+    sym_patch = f"symmetry {{ type symmetryPlane; faces ( {' '.join(sym)} ); }}" if half else ""
     (case / "system" / "blockMeshDict").write_text(f"""{head}
 scale 1;
 vertices
@@ -127,6 +139,7 @@ boundary
     wall {{ type wall; faces ( {" ".join(wall)} ); }}
     farfield {{ type patch; faces ( {" ".join(far)} ); }}
     frontAndBack {{ type empty; faces ( {" ".join(empty)} ); }}
+    {sym_patch}
 );
 """)
     (case / "system" / "controlDict").write_text(
@@ -139,7 +152,7 @@ boundary
             "reference_length_m": d_m, "farfield_radius_m": r2, "body_radius_m": r1,
             "wall_spacing_m": first_cell_m, "first_layer_m": first_cell_m, "span_m": span_m,
             "settings": {"kind": "cylinder O-grid", "n_theta": n_theta, "n_r": n_r, "far_d": far_d,
-                         "first_cell_m": first_cell_m, "radial_expansion_ratio": g},
+                         "first_cell_m": first_cell_m, "radial_expansion_ratio": g, "half": half},
             **counts}
     return pack_polymesh(case, info)
 
@@ -158,6 +171,7 @@ def _solver_settings(args) -> SolverSettings:
                           min_flow_times=args.min_flow_times, max_flow_times=args.max_flow_times,
                           max_steps=args.max_steps, max_wall_s=args.max_wall_s,
                           wake_at_rest=not args.uniform_start,
+                          write_fields=getattr(args, "write_fields", False),
                           poll_s=2.0)
 
 
@@ -165,13 +179,16 @@ def cmd_cylinder(args) -> None:
     span = 0.1 * CYLINDER_D_M
     settings = _solver_settings(args)
     work = Path(tempfile.mkdtemp(prefix="cyl_", dir=args.workdir))
-    archive = cylinder_mesh(work, CYLINDER_D_M, args.far_d, args.first_cell_m, args.n_theta, args.n_r, span)
+    archive = cylinder_mesh(work, CYLINDER_D_M, args.far_d, args.first_cell_m, args.n_theta, args.n_r, span,
+                            half=args.half)
+    area = CYLINDER_D_M * span * (0.5 if args.half else 1.0)  # a half domain carries half the drag
     row = {"case": "cylinder", "mach": 1.7, "d_m": CYLINDER_D_M, "far_d": args.far_d,
            "first_cell_m": args.first_cell_m, "n_theta": args.n_theta, "n_r": args.n_r,
-           "cells": mesh_info(archive)["cells"], "settings": settings.to_dict(), "label": args.label}
+           "cells": mesh_info(archive)["cells"], "settings": settings.to_dict(), "label": args.label,
+           "half": args.half}
     t0 = time.time()
     try:
-        r = run_orientation(archive, 0.0, 0.0, 1.7, CYLINDER_D_M * span, CYLINDER_D_M, settings, work / "run",
+        r = run_orientation(archive, 0.0, 0.0, 1.7, area, CYLINDER_D_M, settings, work / "run",
                             raise_unsettled=False)
     except CFDFailure as exc:
         row.update({"failed": exc.reason, "message": exc.message, "steps": exc.steps, "wall_s": exc.wall_s,
@@ -183,6 +200,8 @@ def cmd_cylinder(args) -> None:
                 "cl": float(r.coefficients[1]),
                 "settled": r.settled, "steps": r.steps, "wall_s": r.wall_s, "flow_throughs": r.flow_throughs,
                 "relative_change": r.relative_change, "total_s": time.time() - t0, "workdir": str(work)})
+    if args.write_fields:
+        row.update(wall_pressure(work / "run" / "case"))
     hist = work / "history.csv"
     hist.write_bytes(r.history_csv)
     _append(Path(args.results), row)
@@ -190,11 +209,48 @@ def cmd_cylinder(args) -> None:
         shutil.rmtree(work / "run", ignore_errors=True)
 
 
+def _ascii_list(text: str, start: int = 0) -> list[str]:
+    m = re.search(r"^(\d+)\s*\n\(\s*\n", text[start:], re.M)
+    n = int(m.group(1))
+    return text[start + m.end():].splitlines()[:n]
+
+
+def wall_pressure(case: Path) -> dict:
+    """Pressure coefficient in the wall cells of a written 2D cylinder case: front, base, minimum."""
+    from fragmodel.aero.openfoam.case import read_boundary
+
+    times = sorted((d for d in case.iterdir() if d.is_dir() and re.fullmatch(r"[0-9.e+-]+", d.name)
+                    and float(d.name) > 0), key=lambda d: float(d.name))
+    if not times:
+        return {"wall_pressure": "no fields written"}
+    rec = json.loads((case / "fragmodel_case.json").read_text())
+    fs = rec["free_stream"]
+    poly = case / "constant" / "polyMesh"
+    wall = read_boundary(poly)["wall"]
+    owner = np.array(_ascii_list((poly / "owner").read_text(), (poly / "owner").read_text().index("}")), int)
+    cells = owner[wall["startFace"]:wall["startFace"] + wall["nFaces"]]
+    ptext = (times[-1] / "p").read_text()
+    p = np.array(_ascii_list(ptext, ptext.index("internalField")), float)[cells]
+    ctext = (poly / "points").read_text()
+    pts = np.array([ln.strip("()").split() for ln in _ascii_list(ctext, ctext.index("}"))], float)
+    ftext = (poly / "faces").read_text()
+    faces = _ascii_list(ftext, ftext.index("}"))[wall["startFace"]:wall["startFace"] + wall["nFaces"]]
+    cen = np.array([pts[np.array(f[f.index("(") + 1:-1].split(), int)].mean(axis=0) for f in faces])
+    theta = np.degrees(np.arctan2(cen[:, 1], cen[:, 0]))  # 0 = front (the flow comes from +x)
+    cp = (p - fs["pressure_pa"]) / fs["dynamic_pressure_pa"]
+    order = np.argsort(np.abs(theta))
+    th, c = np.abs(theta)[order], cp[order]
+    base = float(np.mean(c[th > 175]))
+    return {"cp_front": float(np.mean(c[th < 5])), "cp_base": base, "cp_min": float(c.min()),
+            "theta_cp_min_deg": float(th[np.argmin(c)]), "fields_time_s": float(times[-1].name),
+            "cp_wall_theta_deg": th[::4].round(2).tolist(), "cp_wall": c[::4].round(4).tolist()}
+
+
 def _body(shape: str, size_m: float):
     from fragmodel.geometry.shapes import cube, sphere
 
     if shape == "sphere":
-        return sphere(0.5 * size_m, 4), size_m, math.pi * size_m**2 / 4
+        return sphere(0.5 * size_m, 2), size_m, math.pi * size_m**2 / 4  # 320 faces ~ coarse spacing
     if shape == "cube":
         return cube(size_m), size_m, size_m**2
     if shape == "example":
@@ -236,6 +292,105 @@ def cmd_body(args) -> None:
                 "relative_change": r.relative_change, "ms_per_step": 1000 * r.wall_s / max(r.steps, 1)})
     _append(Path(args.results), row)
     shutil.rmtree(work / "run" / "case" / "constant", ignore_errors=True)
+
+
+def fibonacci_directions(k: int) -> np.ndarray:
+    """k nearly uniform unit directions (Fibonacci lattice)."""
+    i = np.arange(k) + 0.5
+    z = 1 - 2 * i / k
+    phi = np.pi * (1 + 5**0.5) * i
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def cmd_fragment_set(args) -> None:
+    """The example fragment (or a shape) at K Fibonacci directions on one mesh, one run after another."""
+    from fragmodel.aero.openfoam import run_orientation_with_retry
+    from fragmodel.frames import alpha_beta_from_direction
+
+    body, length, area = _body(args.shape, args.size_m)
+    settings = _solver_settings(args)
+    work = Path(args.workdir or tempfile.mkdtemp(prefix="set_"))
+    work.mkdir(parents=True, exist_ok=True)
+    mesh_path = work / "mesh.tar.gz"
+    if mesh_path.exists():
+        archive = mesh_path.read_bytes()
+    else:
+        archive = mesh_fragment(body, length, MeshSettings.preset(args.preset), work / "mesh")
+        mesh_path.write_bytes(archive)
+    dirs = fibonacci_directions(args.k)
+    done = set()
+    results = Path(args.results)
+    if results.exists():
+        for line in results.read_text().splitlines():
+            r = json.loads(line)
+            if r.get("case") == f"{args.shape}-set" and r.get("set_label") == args.label:
+                done.add(r["index"])
+    for i in range(args.start, args.k):
+        if i in done:
+            continue
+        a, b = (math.degrees(float(x)) for x in alpha_beta_from_direction(dirs[i]))
+        newt = compute_coefficients(body, dirs[i:i + 1], args.mach, area, length)[0]
+        row = {"case": f"{args.shape}-set", "set_label": args.label, "index": i, "k": args.k,
+               "mach": args.mach,
+               "alpha_deg": a, "beta_deg": b, "direction": dirs[i].tolist(), "preset": args.preset,
+               "cells": mesh_info(archive)["cells"], "reference_area_m2": area, "reference_length_m": length,
+               "newtonian": newt.tolist(), "newtonian_cd": float(-newt[:3] @ dirs[i]),
+               "settings": settings.to_dict(), "label": args.label}
+        run_dir = work / f"o{i:03d}"
+        shutil.rmtree(run_dir, ignore_errors=True)
+        try:
+            r, failures = run_orientation_with_retry(archive, a, b, args.mach, area, length, settings,
+                                                     run_dir)
+        except CFDFailure as exc:
+            row.update({"failed": exc.reason, "message": exc.message, "steps": exc.steps,
+                        "wall_s": exc.wall_s, "log_tail": exc.log_tail[-800:]})
+            _append(results, row)
+            continue
+        c = r.coefficients
+        cd = float(-c[:3] @ dirs[i])
+        side = c[:3] + cd * dirs[i]
+        nside = newt[:3] + row["newtonian_cd"] * dirs[i]
+        row.update({"cfd": c.tolist(), "cd": cd, "side_over_drag": float(np.linalg.norm(side) / cd),
+                    "newtonian_side_over_drag": float(np.linalg.norm(nside) / row["newtonian_cd"]),
+                    "settled": r.settled, "steps": r.steps, "wall_s": r.wall_s,
+                    "flow_throughs": r.flow_throughs,
+                    "relative_change": r.relative_change, "retried": [f.reason for f in failures],
+                    "ms_per_step": 1000 * r.wall_s / max(r.steps, 1)})
+        _append(results, row)
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def cmd_correct(args) -> None:
+    """Fit the CFD correction to a fragment set; held-out errors and side-to-drag ratios."""
+    from fragmodel.aero.correction import fit_correction, newtonian_parts
+
+    rows = [json.loads(x) for x in Path(args.results).read_text().splitlines()]
+    rows = [r for r in rows if r.get("case") == f"{args.shape}-set" and r.get("set_label") == args.label
+            and "cfd" in r]
+    if not rows:
+        raise SystemExit("no CFD rows for that set")
+    body, length, area = _body(args.shape, args.size_m)
+    d = np.array([r["direction"] for r in rows])
+    cfd = np.array([r["cfd"] for r in rows])
+    sur, base = newtonian_parts(body, d, rows[0]["mach"], area, length)
+    fit = fit_correction(d, cfd, sur, base)
+    print(f"{len(rows)} CFD directions ({sum(r['settled'] for r in rows)} settled), Mach {rows[0]['mach']}")
+    print(f"side/drag: CFD mean {np.mean([r['side_over_drag'] for r in rows]):.3f}, Newtonian mean "
+          f"{np.mean([r['newtonian_side_over_drag'] for r in rows]):.3f}")
+    print(f"drag: CFD mean {np.mean([r['cd'] for r in rows]):.4f}, Newtonian mean "
+          f"{np.mean([r['newtonian_cd'] for r in rows]):.4f}")
+    print(f"wall s per orientation: median {np.median([r['wall_s'] for r in rows]):.1f}, steps median "
+          f"{np.median([r['steps'] for r in rows]):.0f}, cells {rows[0]['cells']}")
+    print(f"chosen {fit.chosen}; physical scale (windward, base) {np.round(fit.scale, 4).tolist()}")
+    for key in ["surrogate", "physical"] + [fit.chosen]:
+        if key in fit.cv:
+            e = fit.cv[key]
+            print(f"  held-out {key:32s} rmse {e['rmse']:.4f} per coefficient "
+                  f"{np.round(e['rmse_per_coefficient'], 4).tolist()} max {e['max_abs']:.4f}")
+    best_sh = min((k for k in fit.cv if k.startswith("sh ")), key=lambda k: fit.cv[k]["rmse"], default=None)
+    if best_sh:
+        print(f"  held-out {best_sh:32s} rmse {fit.cv[best_sh]['rmse']:.4f}")
 
 
 def cmd_summary(args) -> None:
@@ -281,6 +436,7 @@ def main(argv=None) -> None:
         p.add_argument("--uniform-start", action="store_true")
         p.add_argument("--label", default="")
         p.add_argument("--keep", action="store_true")
+        p.add_argument("--write-fields", action="store_true", help="write the final fields (SIGUSR1)")
         p.add_argument("--workdir", default=None)
         p.add_argument("--results", default=str(ROOT / "bench" / "results" / "validate_cfd.jsonl"))
 
@@ -290,6 +446,7 @@ def main(argv=None) -> None:
     c.add_argument("--first-cell-m", type=float, default=40e-6)
     c.add_argument("--n-theta", type=int, default=160)
     c.add_argument("--n-r", type=int, default=120)
+    c.add_argument("--half", action="store_true", help="half domain with a symmetry plane on y = 0")
     b = sub.add_parser("body")
     common(b)
     b.add_argument("--shape", default="sphere", choices=["sphere", "cube", "example"])
@@ -298,10 +455,24 @@ def main(argv=None) -> None:
     b.add_argument("--alpha", type=float, default=0.0)
     b.add_argument("--beta", type=float, default=0.0)
     b.add_argument("--preset", default="coarse")
+    fs = sub.add_parser("fragment-set")
+    common(fs)
+    fs.add_argument("--shape", default="example", choices=["sphere", "cube", "example"])
+    fs.add_argument("--size-m", type=float, default=0.03)
+    fs.add_argument("--mach", type=float, default=3.0)
+    fs.add_argument("--k", type=int, default=20)
+    fs.add_argument("--start", type=int, default=0)
+    fs.add_argument("--preset", default="coarse")
+    co = sub.add_parser("correct")
+    co.add_argument("--shape", default="example", choices=["sphere", "cube", "example"])
+    co.add_argument("--size-m", type=float, default=0.03)
+    co.add_argument("--label", default="")
+    co.add_argument("--results", default=str(ROOT / "bench" / "results" / "validate_cfd.jsonl"))
     s = sub.add_parser("summary")
     s.add_argument("--results", default=str(ROOT / "bench" / "results" / "validate_cfd.jsonl"))
     args = ap.parse_args(argv)
-    {"cylinder": cmd_cylinder, "body": cmd_body, "summary": cmd_summary}[args.cmd](args)
+    {"cylinder": cmd_cylinder, "body": cmd_body, "fragment-set": cmd_fragment_set, "correct": cmd_correct,
+     "summary": cmd_summary}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -202,3 +202,16 @@ def test_mesh_fragment_is_deterministic(tmp_path):
     # three prisms on every wall triangle, tetrahedra outside them
     assert lay["cells"] > 3 * lay["body_surface_faces"]
     assert lay["first_layer_m"] == pytest.approx(0.03 / 300)
+
+
+def test_failure_classification_from_real_log_lines():
+    from fragmodel.aero.openfoam.run import _classify
+
+    banner = "trapFpe: Floating point exception trapping enabled (FOAM_SIGFPE).\nTime = 1e-05\n"
+    assert _classify(banner)[0] == "solver_error"  # the banner is not a failure
+    # the stack trace of the diverged coarse-cube run (vanLeer, Gauss linear gradients)
+    trace = banner + ("#0  Foam::error::printStack(Foam::Ostream&) at ??:?\n"
+                      "#1  Foam::sigFpe::sigHandler(int) at ??:?\n")
+    assert _classify(trace)[0] == "diverged"
+    neg = banner + "--> FOAM FATAL ERROR: \nNegative initial temperature T0: -12.3\n"
+    assert _classify(neg)[0] == "negative_temperature"

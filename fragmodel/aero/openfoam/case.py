@@ -108,6 +108,9 @@ class SolverSettings:
     applies the same way to small side forces and moments), ``t >= min_flow_times * L_r / U``
     and both windows lie after the start-up. The result is ``m2``. The run stops unsettled
     after ``max_steps`` steps, ``max_wall_s`` seconds or ``max_flow_times`` flow-through times.
+
+    ``write_fields``: stop the solver with SIGUSR1 (``stopAtWriteNowSignal``) so that it writes
+    the final fields for inspection (validation); otherwise it is stopped without writing.
     """
 
     temperature_k: float = 298.0
@@ -133,6 +136,7 @@ class SolverSettings:
     max_steps: int = 20000
     max_wall_s: float = 3600.0
     poll_s: float = 1.0
+    write_fields: bool = False
 
     def __post_init__(self) -> None:
         if self.flow_model not in ("laminar", "kOmegaSST", "inviscid"):
@@ -313,6 +317,7 @@ wallDist        {{ method meshWave; }}
 def _control_dict(settings: SolverSettings, fs: FreeStream, length_m: float, first_dt: float) -> str:
     t_flow = length_m / fs.speed_m_s
     end = settings.max_flow_times * t_flow
+    stop_signal = "\n    stopAtWriteNowSignal     10;" if settings.write_fields else ""
     return _HEADER.format(cls="dictionary", loc="system", obj="controlDict") + f"""
 application     rhoCentralFoam;
 startFrom       startTime;
@@ -337,7 +342,7 @@ maxDeltaT       {_f(t_flow)};
 OptimisationSwitches
 {{
     fileModificationSkew    0;
-    fileModificationChecking timeStamp;
+    fileModificationChecking timeStamp;{stop_signal}
 }}
 
 functions

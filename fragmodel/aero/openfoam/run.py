@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import signal
 import subprocess
@@ -105,11 +106,15 @@ class OrientationResult:
 
 
 def _classify(log_text: str) -> tuple[str, str]:
+    """Why a solver stopped, from its log (the banner's "trapFpe: Floating point exception
+    trapping enabled" is not a failure; the handler's stack trace is)."""
     low = log_text.lower()
-    if "negative initial temperature" in low or "negative temperature" in low or "t0: -" in low:
+    if "negative initial temperature" in low or "negative temperature" in low:
         return "negative_temperature", "the solver stopped on a negative temperature"
-    if "sigfpe" in low or "floating point exception" in low or " nan" in low:
+    if "sigfpe::sighandler" in low or re.search(r"(deltat|time) = -?nan", low):
         return "diverged", "the solver diverged (floating-point exception)"
+    if "foam fatal" in low:
+        return "solver_error", "the solver stopped with a FOAM FATAL ERROR"
     return "solver_error", "the solver stopped with an error"
 
 
@@ -125,7 +130,13 @@ def _settle_state(t: np.ndarray, c: np.ndarray, settings: SolverSettings, t_flow
     return bool(enough and change <= settings.settle_rel_tol), change, m2
 
 
-def _stop(proc: subprocess.Popen) -> None:
+def _stop(proc: subprocess.Popen, write: bool = False) -> None:
+    if write and proc.poll() is None:
+        proc.send_signal(signal.SIGUSR1)  # stopAtWriteNowSignal: write the fields, then stop
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            pass
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
         try:
@@ -201,7 +212,7 @@ def run_orientation(mesh_archive: bytes, alpha_deg: float, beta_deg: float, mach
                 if t.size:
                     settled, change, mean = _settle_state(t, c, settings, t_flow, t_switch)
                 if settled:
-                    _stop(proc)
+                    _stop(proc, settings.write_fields)
                     raise_failure = None
                     break
                 wall = time.monotonic() - t0
@@ -212,7 +223,7 @@ def run_orientation(mesh_archive: bytes, alpha_deg: float, beta_deg: float, mach
                 elif finished and proc.returncode == 0:
                     budget = f"{settings.max_flow_times:g} flow-through times"
                 if budget:
-                    _stop(proc)
+                    _stop(proc, settings.write_fields)
                     raise_failure = ("unsettled",
                                      f"budget of {budget} spent before the forces settled (relative change "
                                      f"{change:.3g} > {settings.settle_rel_tol:g})")
