@@ -125,11 +125,29 @@ def test_subsonic_mach_is_scaled_and_flagged():
     t = build_table(box, [0.5, 0.9, 2.0], 30.0)
     assert t.flags["subsonic_extrapolated_mach"] == [0.5, 0.9]
     assert t.flags["subsonic_reference_mach"] == 2.0
-    for k, m in enumerate((0.5, 0.9)):
-        np.testing.assert_allclose(t.coefficients[k], subsonic_scale(m, 2.0) * t.coefficients[2])
+    # the source curve's values (sphere drag at Mach 0.5, 0.9 and 2.0: 0.50, 0.78, 1.01; Hoerner
+    # 1965 / Bailey & Hiatt 1972 as transcribed in fragmodel.aero.subsonic), written out here so a
+    # changed curve or a wrong reference Mach fails instead of agreeing with itself
+    for k, ratio in enumerate((0.50 / 1.01, 0.78 / 1.01)):
+        np.testing.assert_allclose(t.coefficients[k], ratio * t.coefficients[2], rtol=1e-12, atol=1e-15)
     assert subsonic_scale(0.5, 2.0) < subsonic_scale(0.9, 2.0) < 1.0, "blunt-body drag falls below Mach 1"
     only_sub = build_table(box, 0.8, 30.0)
     assert only_sub.flags["subsonic_reference_mach"] == 1.2 and only_sub.mach.tolist() == [0.8]
+
+
+def test_subsonic_drag_law_has_the_values_of_its_source_curve():
+    """Sphere drag coefficient vs Mach at high subcritical Reynolds number (Hoerner, Fluid-Dynamic
+    Drag, 1965; Bailey & Hiatt, AIAA J. 10, 1972), read off the curve to about +-0.03: flat 0.47
+    to Mach 0.3, the transonic rise through 0.53 (0.6), 0.66 (0.8), 0.92 (1.0), about 1.0 from
+    Mach 1.2 (1.01 at 1.2, 1.02 at 1.5, 1.01 at 2.0); linear between, constant above Mach 2."""
+    from fragmodel.aero.subsonic import blunt_body_drag
+
+    curve = {0.0: 0.47, 0.3: 0.47, 0.5: 0.50, 0.6: 0.53, 0.7: 0.58, 0.8: 0.66, 0.9: 0.78, 1.0: 0.92,
+             1.1: 0.98, 1.2: 1.01, 1.5: 1.02, 2.0: 1.01, 4.0: 1.01}
+    for m, cd in curve.items():
+        assert float(blunt_body_drag(m)) == pytest.approx(cd, abs=1e-12), f"K({m})"
+    assert float(blunt_body_drag(0.95)) == pytest.approx((0.78 + 0.92) / 2, abs=1e-12), "linear between"
+    assert subsonic_scale(0.8, 1.2) == pytest.approx(0.66 / 1.01, rel=1e-12)
 
 
 def test_progress_is_reported_and_registry_accepts_new_providers():

@@ -181,6 +181,43 @@ def test_pitch_damping_of_a_plate_matches_strip_theory():
     assert abs(dmp[4, 0]) < 1e-9 * abs(expected)
 
 
+def test_roll_pitch_and_yaw_damping_of_an_inclined_plate_match_strip_theory():
+    """Independent of the finite difference: a thin box Lx x w x t (x, y, z) at 30 degrees
+    incidence, d = (cos 30, 0, sin 30), so two faces are windward: the top (n = +z, n.d = sin 30)
+    and the leading edge face (n = +x at x = Lx/2, n.d = cos 30). With v = d + w_hat x r / L_r,
+    Cp = Cp_max (n.v)^2, so dCp/dw_k = 2 Cp_max (n.d) n.(e_k x r) / L_r, and with r x (-Cp n dA):
+
+      roll  (top only: n.(e_x x r) = y,  Cl = -y Cp dA / (A_r L_r)):
+            dCl/dp = -2 Cp_max sin30 Lx w^3 / 12 / (A_r L_r^2)
+      pitch (top: n.(e_y x r) = -x, Cm = x Cp ...; edge: n.(e_y x r) = z, Cm = -z Cp ...):
+            dCm/dq = -2 Cp_max (sin30 w Lx^3 + cos30 w t^3) / 12 / (A_r L_r^2)
+      yaw   (edge only: n.(e_z x r) = -y, Cn = y Cp ...):
+            dCn/dr = -2 Cp_max cos30 t w^3 / 12 / (A_r L_r^2)
+
+    every cross derivative and every force derivative vanishes by the plate's symmetry (odd
+    integrands), and leeward faces (base pressure) do not depend on the rates. The yaw case
+    exercises the rate terms the face-on pitch case above cannot (w_z), the roll case w_x.
+    Exact for the panel model (edge-midpoint rule, quadratic integrand), so 1e-9 relative."""
+    lx, w, t = 0.04, 0.02, 0.004
+    plate = trimesh.creation.box((lx, w, t))
+    plate = trimesh.Trimesh(*trimesh.remesh.subdivide(plate.vertices, plate.faces))
+    ar, lr = lx * w, lx
+    delta = np.deg2rad(30.0)
+    d = np.array([[np.cos(delta), 0.0, np.sin(delta)]])
+    dmp = compute_damping(plate, d, MACH, ar, lr)[0]
+    k = 2 * cp_max_rayleigh(MACH) / 12 / (ar * lr ** 2)
+    expected = np.zeros((6, 3))
+    expected[3, 0] = -k * np.sin(delta) * lx * w ** 3
+    expected[4, 1] = -k * (np.sin(delta) * w * lx ** 3 + np.cos(delta) * w * t ** 3)
+    expected[5, 2] = -k * np.cos(delta) * t * w ** 3
+    for (c, j), name in {(3, 0): "dCl/dp (roll)", (4, 1): "dCm/dq (pitch)", (5, 2): "dCn/dr (yaw)"}.items():
+        assert dmp[c, j] == pytest.approx(expected[c, j], rel=1e-9), f"{name}: strip theory"
+        assert dmp[c, j] < 0, f"{name} damps"
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(dmp, expected, rtol=0, atol=1e-9 * scale,
+                               err_msg="cross and force derivatives vanish by symmetry")
+
+
 def test_rate_model_is_consistent_with_its_derivatives():
     from fragmodel.geometry import example_fragment
 

@@ -93,23 +93,42 @@ def test_history_decimation_estimate():
     assert _history_every(IntegratorConfig(method="adaptive"), StopConditions(time_s=1.0), m, b, v0, 400) == 1
 
 
-def test_size_one_dof_with_mach_dependent_drag_solves_the_1dof_ode(monkeypatch):
-    """With C_D(M) varying (subsonic drop included), the size curve's speed after d is the
-    solution of m v dv/dr = -0.5 rho A C_D(v/a) v^2 for the scaled body (direct integration);
-    small fragments slow the most, where a fixed 4-iteration loop was 3e-4 off at 0.5 cm.
-    Bar 1e-5: the 200-point trapezoid of the effective C_D (1.3e-6 at 0.5 cm)."""
+def _mach_table(mach, cd, area_m2, step_deg=15.0):
+    """A real CoefficientTable with an orientation-independent drag C_F = -cd_k d at Mach k."""
+    from fragmodel.aero.table import CoefficientTable, direction_grid
+    from fragmodel.frames import flight_direction
+
+    alpha, beta = direction_grid(step_deg)
+    a, b = np.meshgrid(np.deg2rad(alpha), np.deg2rad(beta), indexing="ij")
+    d = flight_direction(a, b)
+    coef = np.zeros((len(mach),) + d.shape[:2] + (6,))
+    coef[..., :3] = -np.asarray(cd, float)[:, None, None, None] * d[None]
+    return CoefficientTable(list(mach), alpha, beta, coef, area_m2, 0.044)
+
+
+@pytest.mark.parametrize("mach, cd", [
+    ([2.0, 6.0], [1.3, 0.9]),  # two Mach numbers: C_D linear between, clamped outside (M 7.2 at start)
+    ([0.6, 1.0, 1.2, 2.0, 3.0, 5.0, 8.0], [0.5, 0.95, 1.05, 1.2, 1.0, 0.9, 0.85]),  # subsonic drop
+])
+def test_size_one_dof_with_mach_dependent_drag_solves_the_1dof_ode(mach, cd):
+    """With C_D(M) varying (a real multi-Mach table, through drag_by_mach, no stand-in), the size
+    curve's speed after d is the solution of m v dv/dr = -0.5 rho A C_D(v/a) v^2 for the scaled
+    body (direct integration, the table's linear-in-Mach interpolation clamped at its ends, as the
+    flight kernel does); small fragments slow the most, where a fixed 4-iteration loop was 3e-4
+    off at 0.5 cm. Bar 1e-5: the 200-point trapezoid of the effective C_D (1.3e-6 at 0.5 cm)."""
     import fragmodel.ensemble.analyses as an
 
-    mach = np.array([0.6, 1.0, 1.2, 2.0, 3.0, 5.0, 8.0])
-    cd = np.array([0.5, 0.95, 1.05, 1.2, 1.0, 0.9, 0.85])
+    mach, cd = np.asarray(mach), np.asarray(cd)
     area0 = 4e-4
-    monkeypatch.setattr(an, "drag_by_mach", lambda aero: {"mach": mach, "mean_cd": cd, "min_cd": cd,
-                                                           "max_cd": cd, "reference_area_m2": area0})
+    table = _mach_table(mach, cd, area0)
+    per = an.drag_by_mach(table)
+    for key in ("mean_cd", "min_cd", "max_cd"):
+        np.testing.assert_allclose(per[key], cd, rtol=1e-12, err_msg=f"{key} per Mach of the table")
     env = EnvironmentConfig()
     rho, a = an.air_state(env)
     m0, L0, d, v0 = 0.045, 0.044, 25.0, 2500.0
     lengths = np.array([0.005, 0.01, 0.02, 0.05])
-    got = an.size_one_dof(None, m0, L0, lengths, d, v0, env)["speed_m_s"]
+    got = an.size_one_dof(table, m0, L0, lengths, d, v0, env)["speed_m_s"]
     for Lk, v in zip(lengths, got, strict=True):
         s = Lk / L0
         m, area = m0 * s ** 3, area0 * s ** 2
@@ -117,3 +136,28 @@ def test_size_one_dof_with_mach_dependent_drag_solves_the_1dof_ode(monkeypatch):
         sol = solve_ivp(lambda r, y, k=k: [-k * np.interp(y[0] / a, mach, cd) * y[0]],
                         (0.0, d), [v0], rtol=1e-12, atol=1e-10)
         assert v == pytest.approx(sol.y[0, -1], rel=1e-5), f"L = {Lk} m: {v} vs ODE {sol.y[0, -1]}"
+
+
+def test_one_dof_block_of_a_two_mach_table_is_the_mach_dependent_distance():
+    """The orientation study's 1DOF distances for a real two-Mach table (Mach 2 and 6): the
+    effective C_D's closed form must give the distance of m v dv/dr = -0.5 rho A C_D(v/a) v^2
+    from 2.5 to 1 km/s (Mach 7.2 -> 2.9: clamped at 6 first, then linear), 2e-5 (trapezoid)."""
+    import fragmodel.ensemble.analyses as an
+
+    mach, cd, area, m = np.array([2.0, 6.0]), np.array([1.3, 0.9]), 3.6e-4, 0.045
+    env = EnvironmentConfig()
+    rho, a = an.air_state(env)
+    blk = one_dof_block(_mach_table(mach, cd, area), m, 2500.0, 1000.0, env)
+    assert blk["per_mach"]["mach"] == [2.0, 6.0]
+
+    def hit(r, v):
+        return v[0] - 1000.0
+
+    hit.terminal = True
+    sol = solve_ivp(lambda r, v: [-0.5 * rho * area * np.interp(v[0] / a, mach, cd) * v[0] / m],
+                    (0, 1e4), [2500.0], events=hit, rtol=1e-11, atol=1e-9)
+    r_ode = sol.t_events[0][0]
+    for key in ("mean", "min", "max"):
+        assert blk[f"distance_{key}_cd_m"] == pytest.approx(r_ode, rel=2e-5), key
+    assert 0.9 < blk["mean_cd"] < 1.3 and blk["mean_cd"] != pytest.approx(0.9, abs=1e-3), (
+        "both Mach numbers enter (a first-Mach-only bug gives 1.3, a last-only 0.9)")
