@@ -84,7 +84,8 @@ def test_a_relative_blob_dir_is_refused_with_postgresql(tmp_path):
 
 def test_an_unavailable_job_runner_is_refused_before_serving_on(tmp_path):
     """FRAGCAT_JOB_RUNNER=celery printed "serving on ..." and then failed: the runner is now made
-    (and refused, here without a broker) before anything is announced."""
+    (and refused: the Celery runner needs PostgreSQL, this is the embedded SQLite default)
+    before anything is announced."""
     env = {"FRAGCAT_JOB_RUNNER": "celery", "FRAGCAT_DATA_DIR": str(tmp_path / "data")}
     p = _run(["serve", "--port", "1"], env, tmp_path, timeout=60)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
