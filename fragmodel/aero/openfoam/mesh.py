@@ -3,10 +3,11 @@
 
 Procedure (after the report's Appendix A, with gmsh in place of Pointwise)
 -------------------------------------------------------------------------
-1. The body surface (metres, centre of mass at the origin) is split until no edge is longer
-   than the wall spacing (:func:`trimesh.remesh.subdivide_to_size`: the shape is the input
-   triangulation's, only refined; smoothing a scanned surface is the caller's business, as
-   in the report's step 1).
+1. The body surface (metres, centre of mass at the origin) is subdivided uniformly (every
+   triangle into four, conforming) until no edge is longer than the wall spacing: the shape is
+   the input triangulation's, only refined, and edges shorter than the spacing stay (they,
+   not the setting, then fix the smallest cells and the time step); smoothing a scanned
+   surface is the caller's business, as in the report's step 1.
 2. The far field is an icosphere of radius ``farfield_radius_lengths * L_r`` (4.5 L_r, report
    section 3.2.1 and Appendix A step 2), subdivided until its edges are no longer than the
    far-field spacing.
@@ -245,8 +246,15 @@ def mesh_fragment(body_mesh, reference_length_m: float, settings: MeshSettings, 
                          f"radius {r_far:.4g} m: is the centre of mass at the origin and L_r right?")
     h_wall = settings.wall_spacing_lengths * length
     h_far = settings.farfield_spacing_lengths * length
-    v, f = trimesh.remesh.subdivide_to_size(np.asarray(body_mesh.vertices, float),
-                                            np.asarray(body_mesh.faces), max_edge=h_wall, max_iter=20)
+    # uniform midpoint subdivision of every face keeps the surface conforming (splitting only
+    # the long faces, as trimesh's subdivide_to_size does, leaves hanging nodes that gmsh
+    # refuses: "a segment and a facet intersect")
+    v, f = np.asarray(body_mesh.vertices, float), np.asarray(body_mesh.faces)
+    for _ in range(8):
+        edges = v[f[:, [1, 2, 0]]] - v[f]
+        if np.max(np.linalg.norm(edges, axis=2)) <= h_wall:
+            break
+        v, f = trimesh.remesh.subdivide(v, f)
     body = trimesh.Trimesh(v, f, process=True)
     far = trimesh.creation.icosphere(subdivisions=_icosphere_subdivisions(r_far, h_far), radius=r_far)
 
