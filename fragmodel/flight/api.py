@@ -544,7 +544,7 @@ class BatchResult:
     histories : list of (m_i, 14) arrays, or None
     kernel : "lanes" or "scalar", the integrator kernel that flew the batch
     kernel_note : str or None, why the scalar kernel flew a batch the lane kernel could not
-        (adaptive integrator, history recording, ...), None otherwise
+        (the adaptive integrator), None otherwise
     parallel : "threads", "processes" or "none" (one worker)
     """
 
@@ -727,7 +727,7 @@ def _run_chunk(y0: np.ndarray, per_member: dict, common: dict) -> dict:
 
 
 def _run_chunk_lanes(y0: np.ndarray, per_member: dict, common: dict) -> dict:
-    """One chunk with the lane kernel (:mod:`fragmodel.flight.lanes`; RK4, no history)."""
+    """One chunk with the lane kernel (:mod:`fragmodel.flight.lanes`; RK4)."""
     n = y0.shape[0]
     y = np.ascontiguousarray(y0, dtype=float).copy()
     t = np.zeros(n)
@@ -738,15 +738,23 @@ def _run_chunk_lanes(y0: np.ndarray, per_member: dict, common: dict) -> dict:
     clamps = np.zeros(n, dtype=np.int64)
     stations = common["stations"]
     st_out = np.full((n, stations.size, 4), np.nan)
-    _lanes.run_lanes(y, t, f, steps, status, next_station, clamps,
+    every = int(common["hist_every"])
+    _, nrows, buf = _lanes.run_lanes(y, t, f, steps, status, next_station, clamps,
                      per_member["mass"], per_member["inertia"], per_member["inv_inertia"],
                      per_member["area"], per_member["length"],
                      common["aero_kind"], common["cd"], common["coef"], common["coefp"], common["mach_grid"],
                      common["alpha0"], common["dalpha"], common["beta0"], common["dbeta"],
                      common["use_damping"], common["env"], common["atm_params"], common["atm_layers"],
-                     common["stops"], stations, st_out, common["integ"], int(common["lanes"]))
+                     common["stops"], stations, st_out, common["integ"], int(common["lanes"]), every)
+    histories = None
+    if every > 0:
+        rows = buf[:nrows]
+        member = rows[:, 0].astype(np.int64)
+        order = np.argsort(member, kind="stable")  # a member's rows are in time order
+        cuts = np.searchsorted(member[order], np.arange(n + 1))
+        histories = [np.ascontiguousarray(rows[order[cuts[i]:cuts[i + 1]], 1:]) for i in range(n)]
     return dict(y=y, t=t, steps=steps, rejected=np.zeros(n, dtype=np.int64), status=status, clamps=clamps,
-                st_out=st_out, histories=None)
+                st_out=st_out, histories=histories)
 
 
 def _available_cores() -> int:
@@ -870,8 +878,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     kernel : None, "lanes" or "scalar"
         None: the batched-lane kernel (:mod:`fragmodel.flight.lanes`, several members advanced
         together, the same results bit for bit) when the configuration allows it, else the
-        scalar kernel (adaptive integrator, history recording: ``BatchResult.kernel_note`` says
-        why). "lanes" insists (ValueError naming the reason when impossible); "scalar" is the
+        scalar kernel (the adaptive integrator: ``BatchResult.kernel_note`` says why). "lanes"
+        insists (ValueError naming the reason when impossible); "scalar" is the
         one-member-at-a-time kernel of :mod:`fragmodel.flight.kernels`. With None the
         environment variable ``FRAGMODEL_FLIGHT_KERNEL`` (lanes / scalar), when set, chooses: a
         way to compare whole studies (``fragmodel study``) kernel against kernel.
@@ -892,10 +900,11 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     n = y0.shape[0]
     common, per_member = _prepare(body, aero, config, n, scale)
     if kernel is None:
-        kernel = os.environ.get("FRAGMODEL_FLIGHT_KERNEL") or None
-        if kernel not in (None,) + KERNELS:
+        env_kernel = os.environ.get("FRAGMODEL_FLIGHT_KERNEL") or None
+        if env_kernel not in (None,) + KERNELS:
             raise ValueError(f"FRAGMODEL_FLIGHT_KERNEL must be one of {list(KERNELS)} or unset, "
-                             f"got {kernel!r}")
+                             f"got {env_kernel!r}")
+        kernel = "scalar" if env_kernel == "scalar" else None  # "lanes" there: lanes where possible
     if kernel not in (None, "auto") + KERNELS:
         raise ValueError(f"kernel must be one of {list(KERNELS)} or None, got {kernel!r}")
     if parallel not in (None,) + PARALLEL:

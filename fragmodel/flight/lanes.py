@@ -27,8 +27,10 @@ flown alone gives the bits it gets in a batch.
 
 Not laned (:func:`lane_support` says why; :func:`fragmodel.flight.fly_batch` then uses the scalar
 kernel for that batch and records it in ``BatchResult.kernel`` / ``kernel_note``): the adaptive
-Dormand-Prince integrator (per-member step sizes and rejections), history recording (per-step
-output with pause/resume), and tables whose first alpha is outside (-3 pi, pi].
+Dormand-Prince integrator (per-member step sizes and rejections) and tables whose first alpha
+is outside (-3 pi, pi] (none that :class:`~fragmodel.aero.table.CoefficientTable` accepts). History
+points are recorded per lane into one growing buffer (rows tagged with the member), the same
+points as the scalar kernel's.
 
 Vectorisation needs LLVM to know that the arrays do not overlap (a gather from the table next to a
 store cannot be checked at run time). Numba has the switch (``Flags.noalias``, used by its parfor
@@ -66,7 +68,7 @@ from fragmodel.flight.state import (
     STOP_MAX_STEPS,
 )
 
-__all__ = ["DEFAULT_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
+__all__ = ["ATAN2", "DEFAULT_LANES", "NOALIAS", "lane_atan2", "lane_support", "pad_table", "run_lanes"]
 
 DEFAULT_LANES = 32  # chosen by bench/bench_lanes.py --lanes-sweep (docs/benchmarks.md, issue 13)
 
@@ -84,6 +86,45 @@ def _enable_noalias_option() -> bool:
 
 
 NOALIAS = _enable_noalias_option()
+
+
+def _register_atan2() -> str | None:
+    """Register glibc's atan2 core for the lane kernel under one symbol name.
+
+    numba's ``math.atan2`` goes through two wrappers (numba's helper, then glibc's ``atan2``
+    errno wrapper) before glibc's ``__ieee754_atan2``; the lanes call the core directly through
+    its exported alias ``__atan2_finite`` (GLIBC_2.15), which returns the same bits (the wrapper
+    only sets errno; tests/flight/test_lanes.py compares the two). About 10 % of the atan2 cost,
+    which is half of the lane kernel's time. Falls back to libm's ``atan2``, then to
+    ``math.atan2`` (returns None)."""
+    try:
+        import ctypes
+        import ctypes.util
+
+        import llvmlite.binding as ll
+
+        libm = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+        addr = None
+        name = "atan2"
+        try:
+            libc = ctypes.CDLL(None)
+            dlvsym = libc.dlvsym
+            dlvsym.restype = ctypes.c_void_p
+            dlvsym.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p]
+            addr = dlvsym(libm._handle, b"__atan2_finite", b"GLIBC_2.15")
+            name = "__atan2_finite"
+        except Exception:  # pragma: no cover - not glibc
+            addr = None
+        if not addr:
+            addr = ctypes.cast(libm.atan2, ctypes.c_void_p).value
+            name = "atan2"
+        ll.add_symbol("fragmodel_lanes_atan2", addr)
+        return name
+    except Exception:  # pragma: no cover - no libm to load: math.atan2
+        return None
+
+
+ATAN2 = _register_atan2()
 # Lane leaves: no numba runtime (they allocate nothing), array arguments declared not to overlap.
 _LANE_LEAF = dict(cache=True, nogil=True, error_model="numpy", _nrt=False)
 if NOALIAS:
@@ -118,8 +159,6 @@ def lane_support(config, aero_arrays) -> str | None:
     if config.integrator.method != "rk4":
         return (f"integrator method {config.integrator.method!r} is not laned (per-member adaptive "
                 "steps and rejections); the scalar kernel flies it")
-    if config.history_every > 0:
-        return "history recording is not laned; the scalar kernel flies it"
     kind, coef, a0, da = aero_arrays[0], aero_arrays[2], aero_arrays[4], aero_arrays[5]
     if kind == K.AERO_TABLE:
         na = coef.shape[1]
@@ -183,15 +222,27 @@ def _lane_front(Y, S, w, env):
         S[S_DZ, l] = c02 * ux + c12 * uy + c22 * uz
 
 
-@nb.njit(**_LANE_LEAF)
-def _lane_angles(S, w):
+def _lane_angles_py(S, w):
     """Flow angles (scalar libm atan2, as in the table lookup; independent across lanes)."""
     for l in range(w):
         dx = S[S_DX, l]
         dy = S[S_DY, l]
         dz = S[S_DZ, l]
-        S[S_BETA, l] = math.atan2(dy, math.sqrt(dx * dx + dz * dz))
-        S[S_ALPHA, l] = math.atan2(dz, dx)
+        S[S_BETA, l] = _atan2(dy, math.sqrt(dx * dx + dz * dz))
+        S[S_ALPHA, l] = _atan2(dz, dx)
+
+
+if ATAN2 is not None:
+    _atan2 = nb.types.ExternalFunction("fragmodel_lanes_atan2", nb.float64(nb.float64, nb.float64))
+else:  # pragma: no cover
+    _atan2 = math.atan2
+_lane_angles = nb.njit(**_LANE_LEAF)(_lane_angles_py)
+
+
+@nb.njit(**_LANE_LEAF)
+def lane_atan2(y, x):
+    """The lane kernel's atan2 (for the test that it equals math.atan2 bit for bit)."""
+    return _atan2(y, x)
 
 
 @nb.njit(**_LANE_LEAF)
@@ -466,10 +517,10 @@ def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_screen(Y1, F1, T0, SL, NEXTX, FLAG, w, h, active, thresholds, start_alt, max_steps):
+def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps):
     """Flag the lanes that need the per-lane pass after a step (FLAG 1: a non-finite state or
-    derivative, an event function <= 0 at the step's end, a drift station passed, or the step
-    limit reached); advance time and step count of the others. The event functions are
+    derivative, an event function <= 0 at the step's end, a drift station passed, the step
+    limit reached, or a history point due); advance time and step count of the others. The event functions are
     ``_event_value``'s expressions, so a lane is flagged exactly when the scalar kernel would
     act on it."""
     on0 = active[0]
@@ -490,7 +541,7 @@ def _lane_screen(Y1, F1, T0, SL, NEXTX, FLAG, w, h, active, thresholds, start_al
     for l in range(w):
         t1 = T0[l] + h
         x = Y1[IX, l]
-        hit = x >= NEXTX[l] or SL[l] + 1 >= max_steps
+        hit = x >= NEXTX[l] or SL[l] + 1 >= max_steps or SL[l] + 1 >= NEXTREC[l]
         if on0:
             hit = hit or Y1[IVX, l] - th0 <= 0.0
         if on1:
@@ -523,20 +574,38 @@ def _event_value_lane(kind, threshold, t, Y, l, start_alt):
     return threshold - Y[IX, l]
 
 
+@nb.njit(**_DRIVER)
+def _hist_add(H, k, i, t, y):
+    """Row k = [member i, time t, state y] of the history buffer, grown (doubled) when full."""
+    if k >= H.shape[0]:
+        G = np.empty((2 * H.shape[0], H.shape[1]))
+        G[:k] = H[:k]
+        H = G
+    H[k, 0] = i
+    H[k, 1] = t
+    for c in range(STATE_SIZE):
+        H[k, 2 + c] = y[c]
+    return H
+
+
 # ----------------------------------------------------------------------------- driver
 
 @nb.njit(**_DRIVER)
 def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_inertia, area, length,
               aero_kind, cd, coef, coefp, mach_grid, alpha0, dalpha, beta0, dbeta, use_damping,
-              env, atm_params, atm_layers, stops, stations, st_out, integ, lanes):
+              env, atm_params, atm_layers, stops, stations, st_out, integ, lanes, hist_every):
     """Integrate every member (all start fresh, RK4 only) in ``lanes`` lanes until it stops.
 
     Per-member arrays as in :func:`fragmodel.flight.kernels.run_batch` (``y`` in: initial states,
     out: final states; ``t, f, steps, status, next_station, clamps, st_out`` out; ``mass,
     inertia, inv_inertia, area, length`` in). ``coef`` is the table as the scalar kernel takes it
     (used for a member's first and last derivative, which are the scalar kernel's own),
-    ``coefp`` its padded flat copy (:func:`pad_table`). Returns the number of lane-steps
-    computed (active lanes only).
+    ``coefp`` its padded flat copy (:func:`pad_table`).
+
+    History (``hist_every > 0``): the scalar kernel's points (the start, every ``hist_every``-th
+    step, the stop) as rows ``[member, time, state (13)]`` of one buffer grown as needed, rows
+    of a member in time order. Returns ``(lane_steps, rows, buffer)``: the lane-steps computed
+    (active lanes only) and the first ``rows`` rows of the buffer.
     """
     n = y.shape[0]
     nst = stations.shape[0]
@@ -598,6 +667,13 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
     ybuf = np.empty(STATE_SIZE)
     kz = np.zeros(STATE_SIZE)  # Dormand-Prince stages: unused by the RK4 interpolant
 
+    use_hist = hist_every > 0
+    never = np.int64(1) << 62
+    H = np.zeros((1024 if use_hist else 1, 2 + STATE_SIZE))
+    hn = 0
+    NEXTREC = np.full(kl, never, dtype=np.int64)
+    LASTT = np.zeros(kl)
+
     lane_steps = 0
     nxt = 0
     w = 0
@@ -613,6 +689,9 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
             clamps[i] += K.derivatives(y0, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i],
                                        aero_kind, cd, coef, mach_grid, alpha0, dalpha, beta0, dbeta,
                                        use_damping, cbuf, env, atm_params, atm_layers)
+            if use_hist:
+                H = _hist_add(H, hn, i, t0, y0)
+                hn += 1
             while next_station[i] < nst and stations[next_station[i]] <= y0[IX]:
                 if stations[next_station[i]] == y0[IX]:
                     K._record_station(st_out, i, next_station[i], t0, y0)
@@ -639,6 +718,9 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
             CL[l] = 0
             CBASE[l] = -1
             SL[l] = steps[i]
+            if use_hist:
+                NEXTREC[l] = hist_every * (steps[i] // hist_every + 1)
+                LASTT[l] = t0
             NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
             for c in range(STATE_SIZE):
                 Y0[c, l] = y0[c]
@@ -669,7 +751,7 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
         _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
                           na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
                           atm_layers, std_atm, gravity)
-        _lane_screen(Y1, F1, T0, SL, NEXTX, FLAG, w, h, active, thresholds, start_alt, max_steps)
+        _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps)
         lane_steps += w
         # ------------------------------------------------------------ events, stations, per lane
         # Y1/F1 become the lanes' new states (then Y0 <-> Y1 swap); a lane that stops gets its
@@ -757,6 +839,13 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 any_done = True
             else:
                 T0[l] = t1
+                if SL[l] >= NEXTREC[l]:
+                    for c in range(STATE_SIZE):
+                        ybuf[c] = Y1[c, l]
+                    H = _hist_add(H, hn, i, t1, ybuf)
+                    hn += 1
+                    LASTT[l] = t1
+                    NEXTREC[l] += hist_every
                 if SL[l] >= max_steps:
                     status[i] = STOP_MAX_STEPS
                     DONE[l] = 1
@@ -778,6 +867,11 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
             t[i] = T0[l]
             clamps[i] += CL[l]
             steps[i] = SL[l]
+            if use_hist and LASTT[l] != T0[l]:
+                for c in range(STATE_SIZE):
+                    ybuf[c] = Y0[c, l]
+                H = _hist_add(H, hn, i, T0[l], ybuf)
+                hn += 1
             last = w - 1
             if l != last:
                 MEM[l] = MEM[last]
@@ -787,6 +881,8 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                 DONE[l] = DONE[last]
                 SL[l] = SL[last]
                 NEXTX[l] = NEXTX[last]
+                NEXTREC[l] = NEXTREC[last]
+                LASTT[l] = LASTT[last]
                 for c in range(STATE_SIZE):
                     Y0[c, l] = Y0[c, last]
                     F0[c, l] = F0[c, last]
@@ -794,4 +890,4 @@ def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_i
                     P[c, l] = P[c, last]
             w -= 1
             # do not advance l: the moved lane is examined next
-    return lane_steps
+    return lane_steps, hn, H

@@ -186,17 +186,33 @@ def test_parallel_lanes_equal_one_worker(fragment_body, parallel):
     _assert_same(two, one, f"2 workers, {parallel}")
 
 
+@pytest.mark.parametrize("every", [1, 7, 1000])
+def test_histories_equal_the_scalar_kernels(fragment_body, every):
+    """The same history points (start, every k-th step, the stop), bit for bit, with members
+    stopping at the start, failing, and stopping on a located event inside a step."""
+    y = _states(11)
+    y[2, 3] = 900.0
+    y[5, 10:13] = 1e160
+    cfg = FlightConfig(stops=StopConditions(horizontal_speed_m_s=2350.0, time_s=5e-3), history_every=every)
+    ref = fly_batch(fragment_body, TABLE, y, cfg, workers=1, kernel="scalar")
+    for k in (3, 32):
+        got = fly_batch(fragment_body, TABLE, y, cfg, workers=1, lanes=k)
+        assert got.kernel == "lanes"
+        _assert_same(got, ref, f"history every {every}, {k} lanes")
+        assert len(got.histories) == len(ref.histories) == 11
+        for i, (a, b) in enumerate(zip(got.histories, ref.histories, strict=True)):
+            np.testing.assert_array_equal(a, b, err_msg=f"member {i}: history rows")
+    assert ref.histories[2].shape[0] == 1, "stopped at the start: one point"
+    assert {"horizontal_speed", "time", "failed"} <= set(ref.stop_reason)
+
+
 def test_unsupported_features_fall_back_to_the_scalar_kernel_and_say_so(fragment_body):
     y = _states(3)
     adaptive = FlightConfig(stops=T_SHORT, integrator=IntegratorConfig(method="adaptive"))
     res = fly_batch(fragment_body, TABLE, y, adaptive, workers=1)
     assert res.kernel == "scalar" and "adaptive" in res.kernel_note
-    hist = fly_batch(fragment_body, TABLE, y, FlightConfig(stops=T_SHORT, history_every=10), workers=1)
-    assert hist.kernel == "scalar" and "history" in hist.kernel_note
-    assert len(hist.histories) == 3
     plain = fly_batch(fragment_body, TABLE, y, FlightConfig(stops=T_SHORT), workers=1)
-    assert plain.kernel == "lanes" and plain.kernel_note is None, "RK4 without history is laned by default"
-    np.testing.assert_array_equal(hist.position_m, plain.position_m)
+    assert plain.kernel == "lanes" and plain.kernel_note is None, "RK4 is laned by default"
     with pytest.raises(ValueError, match="kernel='lanes' is not possible.*adaptive"):
         fly_batch(fragment_body, TABLE, y, adaptive, workers=1, kernel="lanes")
     with pytest.raises(ValueError, match="kernel must be one of"):
@@ -246,6 +262,21 @@ def test_lane_kernel_is_at_least_twice_the_scalar_kernel(fragment_body):
             best[kernel] = min(best[kernel], time.process_time() - t0)
     ratio = best["scalar"] / best["lanes"]
     assert ratio >= 2.0, f"lane kernel only {ratio:.2f}x the scalar kernel (CPU s: {best})"
+
+
+def test_the_lanes_atan2_returns_math_atan2s_bits():
+    """The lanes call glibc's atan2 core directly (lanes.ATAN2 names it); the scalar kernel's
+    math.atan2 goes through two wrappers to the same core. Same bits, special values included."""
+    import math
+
+    rng = np.random.default_rng(3)
+    ys = np.concatenate([rng.standard_normal(3000), rng.standard_normal(300) * 1e-300,
+                         [0.0, -0.0, np.inf, -np.inf, np.nan, 1e308, 5e-324, -1.0, 0.0]])
+    xs = np.concatenate([rng.standard_normal(3000), rng.standard_normal(300) * 1e300,
+                         [0.0, -0.0, 1.0, np.inf, 1.0, -1e-308, -5e-324, -0.0, -1.0]])
+    got = np.array([L.lane_atan2(a, b) for a, b in zip(ys, xs, strict=True)])
+    want = np.array([math.atan2(a, b) for a, b in zip(ys, xs, strict=True)])
+    np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64), err_msg=f"lanes atan2 = {L.ATAN2}")
 
 
 def test_stop_reason_codes_are_the_scalar_kernels():
