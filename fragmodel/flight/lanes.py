@@ -462,6 +462,79 @@ def _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity):
         OUT[IR, l] = P[P_II + 6, l] * rx + P[P_II + 7, l] * ry + P[P_II + 8, l] * rz
 
 
+@nb.njit(inline="always", **_LANE_LEAF)
+def _blend(CC, r, l, w00, w10, w01, w11, tm):
+    v = w00 * CC[r, l] + w10 * CC[r + 1, l] + w01 * CC[r + 2, l] + w11 * CC[r + 3, l]
+    v2 = w00 * CC[r + 4, l] + w10 * CC[r + 5, l] + w01 * CC[r + 6, l] + w11 * CC[r + 7, l]
+    vb = (1.0 - tm) * v + tm * v2
+    return vb if tm > 0.0 else v
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_table_back(Y, OUT, S, P, CC, w, gravity):
+    """_lane_gather and _lane_back in one loop, for a table without rate derivatives (the six
+    coefficients stay in registers). With one Mach value S_TM is 0 and only v counts."""
+    for l in range(w):
+        w00 = S[S_W00, l]
+        w10 = S[S_W10, l]
+        w01 = S[S_W01, l]
+        w11 = S[S_W11, l]
+        tm = S[S_TM, l]
+        cf0 = _blend(CC, 0, l, w00, w10, w01, w11, tm)
+        cf1 = _blend(CC, 8, l, w00, w10, w01, w11, tm)
+        cf2 = _blend(CC, 16, l, w00, w10, w01, w11, tm)
+        cf3 = _blend(CC, 24, l, w00, w10, w01, w11, tm)
+        cf4 = _blend(CC, 32, l, w00, w10, w01, w11, tm)
+        cf5 = _blend(CC, 40, l, w00, w10, w01, w11, tm)
+        qw = Y[IQW, l]
+        qx = Y[IQX, l]
+        qy = Y[IQY, l]
+        qz = Y[IQZ, l]
+        p = Y[IP, l]
+        q = Y[IQ, l]
+        r = Y[IR, l]
+        OUT[IX, l] = Y[IVX, l]
+        OUT[IY, l] = Y[IVY, l]
+        OUT[IZ, l] = Y[IVZ, l]
+        OUT[IQW, l] = 0.5 * (-qx * p - qy * q - qz * r)
+        OUT[IQX, l] = 0.5 * (qw * p + qy * r - qz * q)
+        OUT[IQY, l] = 0.5 * (qw * q - qx * r + qz * p)
+        OUT[IQZ, l] = 0.5 * (qw * r + qx * q - qy * p)
+        speed = S[S_SPEED, l]
+        qa = 0.5 * S[S_RHO, l] * speed * speed * P[P_AREA, l]
+        fbx = qa * cf0
+        fby = qa * cf1
+        fbz = qa * cf2
+        qal = qa * P[P_LEN, l]
+        mx = qal * cf3
+        my = qal * cf4
+        mz = qal * cf5
+        fx = S[S_C + 0, l] * fbx + S[S_C + 1, l] * fby + S[S_C + 2, l] * fbz
+        fy = S[S_C + 3, l] * fbx + S[S_C + 4, l] * fby + S[S_C + 5, l] * fbz
+        fz = S[S_C + 6, l] * fbx + S[S_C + 7, l] * fby + S[S_C + 8, l] * fbz
+        on = speed > 0.0
+        fx = fx if on else 0.0
+        fy = fy if on else 0.0
+        fz = fz if on else 0.0
+        mx = mx if on else 0.0
+        my = my if on else 0.0
+        mz = mz if on else 0.0
+        inv_m = P[P_INV_M, l]
+        OUT[IVX, l] = fx * inv_m
+        OUT[IVY, l] = fy * inv_m
+        vz = fz * inv_m
+        OUT[IVZ, l] = vz - K.GRAVITY_M_S2 if gravity else vz
+        lx = P[P_I + 0, l] * p + P[P_I + 1, l] * q + P[P_I + 2, l] * r
+        ly = P[P_I + 3, l] * p + P[P_I + 4, l] * q + P[P_I + 5, l] * r
+        lz = P[P_I + 6, l] * p + P[P_I + 7, l] * q + P[P_I + 8, l] * r
+        rx = mx - (q * lz - r * ly)
+        ry = my - (r * lx - p * lz)
+        rz = mz - (p * ly - q * lx)
+        OUT[IP, l] = P[P_II + 0, l] * rx + P[P_II + 1, l] * ry + P[P_II + 2, l] * rz
+        OUT[IQ, l] = P[P_II + 3, l] * rx + P[P_II + 4, l] * ry + P[P_II + 5, l] * rz
+        OUT[IR, l] = P[P_II + 6, l] * rx + P[P_II + 7, l] * ry + P[P_II + 8, l] * rz
+
+
 @nb.njit(**_LANE_LEAF)
 def _lane_count_clamps(S, IS, CL, w):
     for l in range(w):
@@ -480,8 +553,11 @@ def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, 
             _lane_angles(S, w)
             _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc)
             _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
-            _lane_gather(S, CC, CB, w, mach_grid.shape[0], nc)
             _lane_count_clamps(S, IS, CL, w)
+            if not use_damping:
+                _lane_table_back(Y, OUT, S, P, CC, w, gravity)
+                return
+            _lane_gather(S, CC, CB, w, mach_grid.shape[0], nc)
         elif aero_kind == K.AERO_LINEAR:
             _lane_linear(S, CB, w, coef)
         if use_damping:
