@@ -215,3 +215,24 @@ def test_failure_classification_from_real_log_lines():
     assert _classify(trace)[0] == "diverged"
     neg = banner + "--> FOAM FATAL ERROR: \nNegative initial temperature T0: -12.3\n"
     assert _classify(neg)[0] == "negative_temperature"
+
+
+def test_provider_plans_a_table_without_running_anything():
+    from fragmodel.aero import build
+    from fragmodel.aero.openfoam.provider import OpenFOAMOptions, register
+    from fragmodel.geometry.shapes import cube
+
+    register()
+    try:
+        plan, _ = build.plan_table(cube(L), [3.0], 22.5, method="openfoam",
+                                   options={"mesh": "coarse", "solver": {"max_courant": 0.2}})
+        # a cube: three grid-aligned mirror planes cut the 16 x 9 grid to its first octant,
+        # alpha 0..90 (5 values) x beta 0..67.5 (4 values) + the pole = 21 runs instead of 114
+        assert plan.planes == ["yz", "xz", "xy"] and plan.reduction().n_compute == 21
+        assert plan.options["solver"]["max_courant"] == 0.2 and plan.options["mesh"] == "coarse"
+        with pytest.raises(ValueError, match="unknown openfoam option"):
+            build.plan_table(cube(L), [3.0], 22.5, method="openfoam", options={"cells": 10})
+        with pytest.raises(ValueError, match="unknown mesh preset"):
+            OpenFOAMOptions.from_dict({"mesh": "huge"})
+    finally:
+        build._PROVIDERS.pop("openfoam", None)
