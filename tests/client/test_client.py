@@ -175,3 +175,39 @@ def test_503_is_retried_with_retry_after_then_raised():
         with pytest.raises(UnavailableError) as down:
             cat.health()
         assert down.value.code == "database_unavailable" and cat.attempts == 2
+
+
+def test_one_dof_inputs_match_the_closed_form_flight(catalogue):
+    """The cross-fragment figures' 1DOF model against an exact result: with a constant drag
+    coefficient, no gravity and a speed stop, every member flies r = (m/b) ln(v0/v_stop)
+    (report eq. C.8) whatever its attitude; ``query.one_dof_inputs`` must give that b/m."""
+    import math
+
+    m, cd, area, v0, vs = 0.03, 1.1, 3e-4, 2500.0, 1200.0
+    rho = 101325.0 / (287.097 * 298.0)  # the default constant atmosphere
+    with CatalogueClient(catalogue.url, catalogue.key, progress=False) as cat:
+        frag = cat.create_fragment(
+            name="1dof",
+            mass_kg=m,
+            inertia_kg_m2=[[2e-6, 0, 0], [0, 3e-6, 0], [0, 0, 4e-6]],
+            characteristic_length_m=0.02,
+            tags=[f"onedof-{catalogue.kind}"],
+        )
+        ens = cat.wait_ensemble(
+            cat.create_ensemble(
+                frag.id,
+                aero={"kind": "constant_drag", "cd": cd, "reference_area_m2": area},
+                n=3,
+                seed=1,
+                stop={"horizontal_speed_m_s": vs},
+            ),
+            timeout_s=120,
+        )
+        row = query.query(cat, tag=f"onedof-{catalogue.kind}")[0]
+        info = query.one_dof_inputs(cat, row)
+    b_over_m = 0.5 * rho * cd * area / m
+    assert info["b_over_m"] == pytest.approx(b_over_m, rel=1e-12) and info["v_stop_m_s"] == vs
+    exact = math.log(v0 / vs) / b_over_m
+    # RK4 at 1e-5 s with the stop located by the event search: far below 1e-6 relative
+    assert ens.distance_p05_m == pytest.approx(exact, rel=1e-6), (ens.distance_p05_m, exact)
+    assert ens.distance_max_m == pytest.approx(exact, rel=1e-6), "attitude cannot matter for constant drag"
