@@ -305,7 +305,6 @@ def fibonacci_directions(k: int) -> np.ndarray:
 
 def cmd_fragment_set(args) -> None:
     """The example fragment (or a shape) at K Fibonacci directions on one mesh, one run after another."""
-    from fragmodel.aero.openfoam import run_orientation_with_retry
     from fragmodel.frames import alpha_beta_from_direction
 
     body, length, area = _body(args.shape, args.size_m)
@@ -339,9 +338,17 @@ def cmd_fragment_set(args) -> None:
                "settings": settings.to_dict(), "label": args.label}
         run_dir = work / f"o{i:03d}"
         shutil.rmtree(run_dir, ignore_errors=True)
+        failures = []
         try:
-            r, failures = run_orientation_with_retry(archive, a, b, args.mach, area, length, settings,
-                                                     run_dir)
+            # an unsettled run is kept (flagged) rather than retried, to bound the cost on a shared
+            # machine; a diverged one is retried once with the safer settings
+            try:
+                r = run_orientation(archive, a, b, args.mach, area, length, settings, run_dir / "a1",
+                                    raise_unsettled=False)
+            except CFDFailure as first:
+                failures.append(first)
+                r = run_orientation(archive, a, b, args.mach, area, length, settings.safer(), run_dir / "a2",
+                                    raise_unsettled=False)
         except CFDFailure as exc:
             row.update({"failed": exc.reason, "message": exc.message, "steps": exc.steps,
                         "wall_s": exc.wall_s, "log_tail": exc.log_tail[-800:]})

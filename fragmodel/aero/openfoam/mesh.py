@@ -3,11 +3,14 @@
 
 Procedure (after the report's Appendix A, with gmsh in place of Pointwise)
 -------------------------------------------------------------------------
-1. The body surface (metres, centre of mass at the origin) is subdivided uniformly (every
-   triangle into four, conforming) until no edge is longer than the wall spacing: the shape is
-   the input triangulation's, only refined, and edges shorter than the spacing stay (they,
-   not the setting, then fix the smallest cells and the time step); smoothing a scanned
-   surface is the caller's business, as in the report's step 1.
+1. The body surface (metres, centre of mass at the origin) is re-triangulated by gmsh at the
+   wall spacing (``surface="remesh"``: patches split at sharp edges, reparametrized, meshed
+   again; the volume is checked to 2 %), or subdivided uniformly (every triangle into four,
+   conforming) until no edge is longer than the wall spacing (``"subdivide"``, also the
+   fallback). Remeshing matters for scanned or generated fragments: their sliver triangles
+   make sliver cells whose size, not the setting, fixes the explicit solver's time step (the
+   example fragment's input gave 7e-10 s, 60,000 steps per flow-through). Smoothing a scanned
+   surface further is the caller's business, as in the report's step 1.
 2. The far field is an icosphere of radius ``farfield_radius_lengths * L_r`` (4.5 L_r, report
    section 3.2.1 and Appendix A step 2), subdivided until its edges are no longer than the
    far-field spacing.
@@ -62,6 +65,9 @@ class MeshSettings:
     prism_layers : int, number of wedge layers on the wall (0: tetrahedra only)
     first_layer_lengths : float, first layer height / L_r
     layer_growth : float, ratio of successive layer heights
+    surface : "remesh" (gmsh re-triangulates the body at the wall spacing: no slivers from the
+        input, whose tiny cells would set a tiny time step) or "subdivide" (the input
+        triangulation refined; exact facets)
 
     Presets (:meth:`preset`; L_r = 3 cm gives the report's Table 4-1 cube for "fine"):
 
@@ -80,6 +86,7 @@ class MeshSettings:
     prism_layers: int = 0
     first_layer_lengths: float = 1.0 / 300.0
     layer_growth: float = 1.2
+    surface: str = "remesh"
 
     def __post_init__(self) -> None:
         for name in ("farfield_radius_lengths", "wall_spacing_lengths", "farfield_spacing_lengths",
@@ -94,6 +101,8 @@ class MeshSettings:
         if not (isinstance(self.prism_layers, int) and 0 <= self.prism_layers <= 50):
             raise ValueError(f"MeshSettings.prism_layers must be an integer in 0..50, "
                              f"got {self.prism_layers!r}")
+        if self.surface not in ("remesh", "subdivide"):
+            raise ValueError(f"MeshSettings.surface must be 'remesh' or 'subdivide', got {self.surface!r}")
         if not 1.0 <= float(self.layer_growth) <= 3.0:
             raise ValueError(f"MeshSettings.layer_growth must be in [1, 3], got {self.layer_growth}")
 
@@ -201,6 +210,88 @@ def _mark_wall(poly_dir: Path) -> None:
 
 # ----------------------------------------------------------------------------- meshing
 
+#: Feature angles (degrees) tried in turn by the surface remeshing: gmsh cannot reparametrize
+#: every classification of a faceted fragment ("Wrong topology of boundary mesh").
+REMESH_ANGLES_DEG = (60.0, 25.0, 40.0, 15.0)
+
+
+def _subdivide(body_mesh, h: float):
+    # uniform midpoint subdivision of every face keeps the surface conforming (splitting only
+    # the long faces, as trimesh's subdivide_to_size does, leaves hanging nodes that gmsh
+    # refuses: "a segment and a facet intersect")
+    import trimesh
+
+    v, f = np.asarray(body_mesh.vertices, float), np.asarray(body_mesh.faces)
+    for _ in range(8):
+        edges = v[f[:, [1, 2, 0]]] - v[f]
+        if np.max(np.linalg.norm(edges, axis=2)) <= h:
+            break
+        v, f = trimesh.remesh.subdivide(v, f)
+    return trimesh.Trimesh(v, f, process=True)
+
+
+def _remesh(body_mesh, h: float, angle_deg: float):
+    """gmsh: classify the faceted surface into patches at sharp edges (> angle), reparametrize
+    them, and mesh them again with triangles of size h (0.5 h to h). Returns a trimesh."""
+    import gmsh
+    import trimesh
+
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.NumThreads", 1)
+        gmsh.model.add("surface")
+        gmsh.model.addDiscreteEntity(2, 1)
+        gmsh.model.mesh.addNodes(2, 1, (np.arange(len(body_mesh.vertices)) + 1).tolist(),
+                                 np.asarray(body_mesh.vertices, float).ravel().tolist())
+        gmsh.model.mesh.addElementsByType(1, 2, [], (np.asarray(body_mesh.faces).ravel() + 1).tolist())
+        gmsh.model.mesh.classifySurfaces(math.radians(angle_deg), True, True, math.pi)
+        gmsh.model.mesh.createGeometry()
+        gmsh.model.geo.synchronize()
+        gmsh.option.setNumber("Mesh.MeshSizeMax", h)
+        gmsh.option.setNumber("Mesh.MeshSizeMin", 0.5 * h)
+        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+        gmsh.option.setNumber("Mesh.RandomSeed", 1)
+        gmsh.model.mesh.generate(2)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        _, elem_nodes = gmsh.model.mesh.getElementsByType(2)
+    finally:
+        gmsh.finalize()
+    index = {int(t): i for i, t in enumerate(tags)}
+    faces = np.array([index[int(t)] for t in elem_nodes], dtype=np.int64).reshape(-1, 3)
+    m = trimesh.Trimesh(np.asarray(coords, float).reshape(-1, 3), faces, process=True)
+    if not m.is_watertight:
+        raise ValueError("the remeshed surface is not closed")
+    if m.volume < 0:
+        m.invert()
+    return m
+
+
+def prepare_surface(body_mesh, h: float, method: str):
+    """The body surface the volume mesh is built on, and a note saying how it was made.
+
+    ``"remesh"``: :func:`_remesh` at the feature angles of :data:`REMESH_ANGLES_DEG` in turn
+    (the first that works, and keeps the volume within 2 %), else the input subdivided;
+    ``"subdivide"``: the input triangulation subdivided uniformly until no edge exceeds h (its
+    sliver triangles, if any, stay and set the smallest cells and the time step).
+    """
+    if method == "subdivide":
+        return _subdivide(body_mesh, h), "input triangulation, subdivided"
+    errors = []
+    for angle in REMESH_ANGLES_DEG:
+        try:
+            m = _remesh(body_mesh, h, angle)
+        except Exception as exc:  # gmsh raises plain Exceptions
+            errors.append(f"{angle:g} deg: {exc}")
+            continue
+        dv = abs(m.volume / body_mesh.volume - 1.0)
+        if dv > 0.02:
+            errors.append(f"{angle:g} deg: volume changed by {100 * dv:.1f} %")
+            continue
+        return m, f"remeshed by gmsh at feature angle {angle:g} deg (volume change {100 * dv:.2f} %)"
+    note = "input triangulation, subdivided (remeshing failed: " + "; ".join(errors) + ")"
+    return _subdivide(body_mesh, h), note
+
 def _icosphere_subdivisions(radius: float, spacing: float) -> int:
     # the icosahedron's edge is 1.0515 R; each subdivision halves it
     return max(1, min(7, math.ceil(math.log2(1.0515 * radius / spacing))))
@@ -246,16 +337,7 @@ def mesh_fragment(body_mesh, reference_length_m: float, settings: MeshSettings, 
                          f"radius {r_far:.4g} m: is the centre of mass at the origin and L_r right?")
     h_wall = settings.wall_spacing_lengths * length
     h_far = settings.farfield_spacing_lengths * length
-    # uniform midpoint subdivision of every face keeps the surface conforming (splitting only
-    # the long faces, as trimesh's subdivide_to_size does, leaves hanging nodes that gmsh
-    # refuses: "a segment and a facet intersect")
-    v, f = np.asarray(body_mesh.vertices, float), np.asarray(body_mesh.faces)
-    for _ in range(8):
-        edges = v[f[:, [1, 2, 0]]] - v[f]
-        if np.max(np.linalg.norm(edges, axis=2)) <= h_wall:
-            break
-        v, f = trimesh.remesh.subdivide(v, f)
-    body = trimesh.Trimesh(v, f, process=True)
+    body, surface_note = prepare_surface(body_mesh, h_wall, settings.surface)
     far = trimesh.creation.icosphere(subdivisions=_icosphere_subdivisions(r_far, h_far), radius=r_far)
 
     workdir = Path(workdir)
@@ -314,7 +396,8 @@ def mesh_fragment(body_mesh, reference_length_m: float, settings: MeshSettings, 
         "settings": settings.to_dict(), "reference_length_m": length,
         "farfield_radius_m": r_far, "body_radius_m": radius_body, "wall_spacing_m": h_wall,
         "farfield_spacing_m": h_far,
-        "body_surface_faces": int(len(body.faces)), "farfield_faces": int(len(far.faces)),
+        "body_surface_faces": int(len(body.faces)),
+        "body_surface": surface_note, "farfield_faces": int(len(far.faces)),
         "body_mesh_sha256": h.hexdigest(),
         "first_layer_m": settings.first_layer_lengths * length if settings.prism_layers else None,
         "patches": {"wall": WALL_PATCH, "farfield": FARFIELD_PATCH},
