@@ -37,7 +37,9 @@ class Server:
 
 @pytest.fixture(scope="session")
 def embedded(tmp_path_factory):
-    srv = EmbeddedServer(tmp_path_factory.mktemp("embedded"), FRAGCAT_ENSEMBLE_BATCH_SIZE="4").start()
+    # one server for every test here (a fresh one costs ~15 s: migrations, start, the first job's
+    # worker process and its compilation); tests count what they add, never absolute totals
+    srv = EmbeddedServer(tmp_path_factory.mktemp("embedded"), FRAGCAT_ENSEMBLE_BATCH_SIZE="2").start()
     yield Server(srv.url, srv.key, "sqlite")
     log = srv.stop()
     assert "Traceback" not in log, log[-3000:]

@@ -16,7 +16,7 @@ import pytest
 
 from services.api import batch
 from services.client import CatalogueClient
-from tests.client.embedded import FRAGCAT, REPO, EmbeddedServer, env
+from tests.client.embedded import FRAGCAT, REPO, env
 
 MESHES = REPO / "examples" / "manifest" / "meshes"
 TEMPLATE = """
@@ -45,12 +45,9 @@ history_every = 40
 """
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    srv = EmbeddedServer(tmp_path_factory.mktemp("batch"), FRAGCAT_ENSEMBLE_BATCH_SIZE="2").start()
-    yield srv
-    log = srv.stop()
-    assert "Traceback" not in log, log[-3000:]
+@pytest.fixture
+def server(embedded):
+    return embedded  # the shared embedded server of tests/client/conftest.py
 
 
 def _manifest(dirpath, rows: list[dict], fields=None) -> str:
@@ -87,6 +84,8 @@ def _count(server):
 def test_every_bad_row_is_reported_and_nothing_is_sent(server, tmp_path):
     import trimesh
 
+    before = _count(server)
+
     (tmp_path / "m").mkdir()
     shutil.copy(MESHES / "rod-15mm.stl", tmp_path / "m" / "good.stl")
     (tmp_path / "m" / "garbage.stl").write_bytes(b"solid nonsense\nthis is not an STL file\n")
@@ -94,7 +93,7 @@ def test_every_bad_row_is_reported_and_nothing_is_sent(server, tmp_path):
     open_box = trimesh.Trimesh(box.vertices, box.faces[:-2], process=False)  # two faces missing: not closed
     open_box.export(tmp_path / "m" / "open.stl")
     rows = [
-        {"name": "good", "mesh": "m/good.stl", "length_unit": "mm", "material": "steel"},  # line 2
+        {"name": "good", "mesh": "m/good.stl", "length_unit": "mm", "density_kg_m3": "7777"},  # line 2
         {"name": "missing", "mesh": "m/nope.stl", "length_unit": "mm", "material": "steel"},  # 3
         {"name": "unit", "mesh": "m/good.stl", "length_unit": "furlong", "density_kg_m3": "7850"},  # 4
         {"name": "garbage", "mesh": "m/garbage.stl", "length_unit": "mm", "density_kg_m3": "7850"},  # 5
@@ -133,7 +132,7 @@ def test_every_bad_row_is_reported_and_nothing_is_sent(server, tmp_path):
     text = r.stderr
     assert "no such file" in text and "furlong" in text and "duplicate of row 2" in text, text
     assert "unobtainium" in text and "nothing submitted" in text, text
-    assert _count(server) == (0, 0, 0), "validation failed: nothing may reach the server"
+    assert _count(server) == before, "validation failed: nothing may reach the server"
 
     # a mass-properties row cannot get a Newtonian table: named, not sent
     mass_rows = [{"name": "by-mass", "mass_kg": "0.02", "inertia_kg_m2": "2e-6 3e-6 4e-6"}]
@@ -162,7 +161,8 @@ def test_every_bad_row_is_reported_and_nothing_is_sent(server, tmp_path):
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert list(report["rows"]) == ["good"] and len(report["problems"]) == 9
-    assert _count(server) == (1, 1, 1)
+    after = _count(server)
+    assert tuple(a - b for a, b in zip(after, before, strict=True)) == (1, 1, 1), (before, after)
 
 
 def _run_until(args, cwd, marker: str, timeout_s=120) -> str:

@@ -19,7 +19,7 @@ import textwrap
 import httpx
 import pytest
 
-from tests.client.embedded import REPO, EmbeddedServer
+from tests.client.embedded import REPO
 from tests.conftest import on_ci
 
 GENERATOR_CONFIG = """\
@@ -106,11 +106,9 @@ def _work_around_unset_import(root) -> set[str]:
     return patched
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    srv = EmbeddedServer(tmp_path_factory.mktemp("gen")).start()
-    yield srv
-    srv.stop()
+@pytest.fixture
+def server(embedded):
+    return embedded  # the shared embedded server of tests/client/conftest.py
 
 
 def test_generated_client_builds_installs_and_works(server, tmp_path):
