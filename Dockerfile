@@ -1,4 +1,4 @@
-# The catalogue service image (API; the Celery worker of the next issue uses the same image).
+# The catalogue service image: the API, the Celery workers (fragcat worker) and the reaper (fragcat beat).
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1

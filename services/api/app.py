@@ -49,6 +49,7 @@ def create_app(
     from services.api.aero.routes import router as aero_router
     from services.api.ensembles.routes import router as ensembles_router
     from services.api.fragments.routes import router as fragments_router
+    from services.api.system.metrics import router as metrics_router
     from services.api.system.routes import router as system_router
 
     settings = settings or get_settings()
@@ -87,7 +88,7 @@ def create_app(
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
-    for router in (system_router, fragments_router, aero_router, ensembles_router):
+    for router in (system_router, metrics_router, fragments_router, aero_router, ensembles_router):
         app.include_router(router)
     from services.api import web
 

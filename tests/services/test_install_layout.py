@@ -89,3 +89,25 @@ def test_compose_file_keeps_the_broker_and_the_order_right():
     )
     assert any(v.endswith(":" + env["FRAGCAT_BLOB_DIR"]) for v in services["api"]["volumes"])
     assert services["migrate"]["environment"] == env
+
+
+def test_compose_file_runs_the_celery_topology():
+    """The fleet in docker-compose.yml (read as data): the API only enqueues, one worker service
+    per queue (so trajectories scale apart from the long aero jobs), a reaper, shared settings and
+    blob volume, long grace periods for warm shutdowns, and workers after a successful migration."""
+    yaml = pytest.importorskip("yaml")
+
+    services = yaml.safe_load((REPO / "docker-compose.yml").read_text())["services"]
+    env = services["api"]["environment"]
+    assert env["FRAGCAT_JOB_RUNNER"] == "celery" and env["FRAGCAT_BROKER_URL"].startswith("redis://redis:")
+    for name, queue in (("worker-trajectories", "trajectories"), ("worker-aero", "aero")):
+        w = services[name]
+        assert w["command"] == ["fragcat", "worker", "--queues", queue], w["command"]
+        assert w["environment"] == env, f"{name} must read the same settings"
+        assert "blobs:/data/blobs" in w["volumes"], f"{name} must see the blobs the API writes"
+        assert w["depends_on"]["migrate"]["condition"] == "service_completed_successfully"
+        assert w["depends_on"]["redis"]["condition"] == "service_healthy"
+        assert "stop_grace_period" in w
+    assert services["beat"]["command"] == ["fragcat", "beat"]
+    assert services["beat"]["environment"] == env
+    assert "ports" not in services["worker-trajectories"], "workers serve nothing"

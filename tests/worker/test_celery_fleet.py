@@ -239,3 +239,38 @@ def test_database_unreachable_for_seconds_workers_back_off_and_resume(pg_server,
     finally:
         fleet.close()
         proxy.stop()
+
+
+def test_progress_queue_depth_and_metrics_are_visible(fleet):
+    """With no worker running, a submitted ensemble's batches wait in Redis: /jobs/queues and
+    /metrics show them per queue; once a worker drains them, durations and counts appear."""
+    client = fleet.start_api()
+    fid = make_fragment(client)
+    r = client.post("/ensembles", json=ensemble_body(fid, n=100, seed=18))
+    assert r.status_code == 202, r.text
+
+    seen = []
+
+    def waiting():
+        q = {x["queue"]: x for x in client.get("/jobs/queues").json()["data"]}
+        seen.append(q["trajectories"])
+        return q if q["trajectories"]["broker_depth"] == 2 else None
+
+    try:
+        q = wait_until(waiting, 10, "two batches to wait in the trajectories queue")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}; last seen {seen[-1:]}") from None
+    assert q["trajectories"]["queued"] == 2 and q["aero"]["queued"] == 0
+    m = client.get("/metrics")
+    assert m.status_code == 200 and m.headers["content-type"].startswith("text/plain")
+    assert 'fragcat_queue_depth{queue="trajectories"} 2.0' in m.text, m.text
+    assert 'fragcat_jobs{kind="ensemble_batch",queue="trajectories",status="queued"} 2.0' in m.text
+    fleet.worker(queues="trajectories").wait_ready()
+    wait_for(client, r.json()["url"], timeout_s=120)
+    m = client.get("/metrics").text
+    assert 'fragcat_jobs{kind="ensemble_batch",queue="trajectories",status="done"} 2.0' in m
+    assert 'fragcat_job_duration_seconds_count{kind="ensemble_batch"} 2.0' in m
+    assert "fragcat_members_total 100.0" in m
+    q = {x["queue"]: x for x in client.get("/jobs/queues").json()["data"]}
+    assert q["trajectories"]["done"] == 2 and q["trajectories"]["done_last_minute"] == 2
+    assert q["trajectories"]["eta_s"] == 0.0

@@ -39,12 +39,14 @@ def run_batch(ctx: JobContext) -> list[int]:
         if ensemble is None:
             raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
         spec = _science(session=session, blobs=ctx.blobs, ensemble=ensemble)
-    with ctx.sessions.begin() as session:
-        session.execute(
-            update(Ensemble)
-            .where(Ensemble.id == ctx.ensemble_id, Ensemble.status == "queued")
-            .values(status="running", started_at=utcnow())
-        )
+        queued = ensemble.status == "queued"
+    if queued:  # visible progress; one transaction fewer for every later batch
+        with ctx.sessions.begin() as session:
+            session.execute(
+                update(Ensemble)
+                .where(Ensemble.id == ctx.ensemble_id, Ensemble.status == "queued")
+                .values(status="running", started_at=utcnow())
+            )
     t0 = time.perf_counter()
     results = run_members(spec, indices=np.arange(p["start"], p["stop"]), workers=1, progress=False)
     wall = time.perf_counter() - t0
@@ -60,14 +62,17 @@ def run_batch(ctx: JobContext) -> list[int]:
             raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
         values = _member_rows(ensemble.id, results, shas)
         insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
+        # One statement shape for every batch (executemany; SQLAlchemy's insertmanyvalues sends
+        # multi-row INSERTs of INSERT_ROWS rows and caches the compiled form: compiling a fresh
+        # VALUES list per batch cost ~35 ms a job). Conflicting rows are skipped and not returned.
+        stmt = (
+            insert(TrajectoryMember)
+            .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
+            .returning(TrajectoryMember.member_index)
+        )
         inserted = []
-        for k in range(0, len(values), INSERT_ROWS):  # stay far below the 65535 bind-parameter limit
-            inserted += session.execute(
-                insert(TrajectoryMember)
-                .values(values[k : k + INSERT_ROWS])
-                .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
-                .returning(TrajectoryMember.member_index)
-            ).all()
+        for k in range(0, len(values), INSERT_ROWS):
+            inserted += session.execute(stmt, values[k : k + INSERT_ROWS]).all()
         ctx.finish(session)
         ensemble.n_done = ensemble.n_done + len(inserted)
         ensemble.compute_time_s = (ensemble.compute_time_s or 0.0) + wall

@@ -232,7 +232,6 @@ def sweep(
             on_failed=mark_failed,
             take_over_host=take_over_host,
             everything=everything,
-            unsent_grace_s=max(2.0 * settings.reaper_interval_s, 1.0),
         )
     if report.published:
         try:

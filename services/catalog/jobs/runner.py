@@ -394,17 +394,22 @@ class CeleryPublisher:
             )
 
     def submit(self, job_ids: list[int], countdown: float | None = None) -> None:
-        """Publish, then record the send; a failed publish is logged and left to the reaper."""
+        """Record the send, then publish; a failed publish is logged, its record reset, and the
+        jobs are left to the reaper's next sweep."""
+        try:
+            with self.sessions.begin() as session:
+                jobs.mark_submitted(session=session, job_ids=job_ids)
+        except Exception as exc:  # the publish below still goes out; the reaper may resend later
+            log.warning("could not record the send of jobs %s: %s", job_ids, exc)
         try:
             self.publish(job_ids, countdown=countdown)
         except Exception as exc:
             log.warning("could not publish jobs %s (left queued for the reaper): %s", job_ids, exc)
-            return
-        try:
-            with self.sessions.begin() as session:
-                jobs.mark_submitted(session=session, job_ids=job_ids)
-        except Exception as exc:
-            log.warning("published jobs %s but could not record it: %s", job_ids, exc)
+            try:
+                with self.sessions.begin() as session:
+                    jobs.mark_submitted(session=session, job_ids=job_ids, sent=False)
+            except Exception as exc2:
+                log.warning("could not reset the send record of jobs %s: %s", job_ids, exc2)
 
     def _redis(self):
         import redis

@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 
-from sqlalchemy import and_, func, or_, select, text, update
+from sqlalchemy import func, or_, select, text, update
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
@@ -143,7 +143,12 @@ def enqueue(
 ) -> tuple[int, bool]:
     """Insert a job unless one with ``input_hash`` exists; returns ``(job_id, created)``.
 
-    Part of the caller's transaction: submit the id to the runner only after the commit.
+    Part of the caller's transaction: submit the id to the runner only after the commit. The
+    row is born with ``submitted_at`` set (the creator publishes it after the commit; a publish
+    that fails resets it, so the reaper sends it at its next sweep): otherwise a sweep between
+    the commit and the creator's publish would send it a second time. A creator that dies in
+    that window leaves the job to the reaper's ``resend_after_s`` (or, embedded, to the next
+    start, which publishes every queued job).
     """
     queue_for(kind)
     stmt = (
@@ -156,6 +161,7 @@ def enqueue(
             attempts=0,
             aero_database_id=aero_database_id,
             ensemble_id=ensemble_id,
+            submitted_at=_now(session),
         )
         .on_conflict_do_nothing(index_elements=["input_hash"])
         .returning(Job.id)
@@ -353,7 +359,6 @@ def reap(
     limit: int = 2000,
     take_over_host: str | None = None,
     everything: bool = False,
-    unsent_grace_s: float = 0.0,
 ) -> ReapReport:
     """One sweep of the job table, in the caller's transaction; any runner (or ``fragcat beat``)
     calls it periodically through :func:`services.catalog.jobs.execute.sweep`, which commits and
@@ -364,10 +369,10 @@ def reap(
        go back to ``queued`` (each logged).
     3. Queued jobs past their backoff that were never sent, whose send failed, or whose send is
        older than ``resend_after_s`` (``everything=True``: every queued job, for a runner that
-       just started and holds nothing) are marked sent (a job never sent only once it is
-       ``unsent_grace_s`` old: its creator publishes it right after its commit); the caller
-       publishes them after its commit (and resets ``submitted_at`` with :func:`mark_submitted`
-       if the publish fails).
+       just started and holds nothing) are marked sent; the caller publishes them after its
+       commit (and resets ``submitted_at`` with :func:`mark_submitted` if the publish fails).
+       A new job is born "sent" (:func:`enqueue`): its creator publishes it right after the
+       commit, and only a failed publish hands it to the reaper at once.
 
     Returns what it did. ``limit`` bounds the jobs published per sweep.
     """
@@ -405,11 +410,7 @@ def reap(
     cond = [Job.status == "queued", or_(Job.not_before.is_(None), Job.not_before <= now)]
     if not everything:
         cond.append(
-            or_(
-                # never sent: leave its creator ``unsent_grace_s`` to publish it after its commit
-                and_(Job.submitted_at.is_(None), Job.created_at < now - timedelta(seconds=unsent_grace_s)),
-                Job.submitted_at < now - timedelta(seconds=resend_after_s),
-            )
+            or_(Job.submitted_at.is_(None), Job.submitted_at < now - timedelta(seconds=resend_after_s))
         )
     ids = list(session.scalars(select(Job.id).where(*cond).order_by(Job.id).limit(limit)))
     if ids:
