@@ -196,3 +196,37 @@ def test_the_moment_arm_matters_here(client, fragment, tmp_path):
     at_origin, _ = _fly_cli(tmp2, _table_csv("0 0 0"))
     diff = np.abs(np.subtract(as_if_cm["quaternion"], at_origin["quaternion"])).max()
     assert diff > 1e-3, diff
+
+
+def test_an_ensemble_stored_before_the_fix_is_not_reused(client, fragment):
+    """An ensemble flown before this fix used the file's moments unmoved; the same request now is
+    another computation, so its input hash must differ from the one the old code gave it (or a
+    resubmission would hand back the old, wrong trajectories)."""
+    from services.catalog.hashing import input_hash
+
+    csv_text = _table_csv("0 0 0")
+    r = client.post(
+        f"/fragments/{fragment['id']}/aero-databases:import",
+        files={"file": ("table.csv", csv_text.encode(), "text/csv")},
+    )
+    table = r.json()
+    body = {
+        "fragment_id": fragment["id"],
+        "aero_database_id": table["id"],
+        "n": 1,
+        "seed": 5,
+        "stop": {"time_s": 0.001},
+    }
+    e = client.post("/ensembles", json=body).json()
+    spec = {k: v for k, v in e["spec"].items()}
+    old = input_hash(
+        "ensemble", {"fragment": fragment["input_hash"], "aero": table["input_hash"], "spec": spec}
+    )
+    assert e["input_hash"] != old
+    e_mass = client.post(
+        "/ensembles", json={**body, "aero_database_id": None, "aero": {"kind": "none"}}
+    ).json()
+    no_table = input_hash(
+        "ensemble", {"fragment": fragment["input_hash"], "aero": None, "spec": e_mass["spec"]}
+    )
+    assert e_mass["input_hash"] == no_table, "ensembles without a moved table keep their hashes"

@@ -280,6 +280,16 @@ def create_ensemble(
     # re-validated here (a repeat submission finds its row by the hash below, in milliseconds);
     # the batch jobs fly the full fragment.
     science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=False)
+    hashed = {"fragment": fragment.input_hash, "aero": aero_hash}
+    if table is not None:
+        from fragmodel.aero import table_for_fragment
+
+        table = table_for_fragment(table, science, warn=False)
+        moved_from = table.flags.get("moments_transferred_from_m")
+        if moved_from is not None:
+            # Flown with its moments moved to the centre of mass (issue 9): not the same computation
+            # as an ensemble stored before, which flew the file's moments as they were.
+            hashed["moments_transferred_from_m"] = moved_from
     try:
         spec = build_spec(
             science_fragment=science,
@@ -295,7 +305,7 @@ def create_ensemble(
     except (ValueError, TypeError) as exc:  # TypeError: a field of the wrong type
         raise Invalid(str(exc), field="spec") from None
     spec_dict = spec.to_dict()
-    digest = input_hash("ensemble", {"fragment": fragment.input_hash, "aero": aero_hash, "spec": spec_dict})
+    digest = input_hash("ensemble", {**hashed, "spec": spec_dict})
     existing = session.scalar(select(Ensemble).where(Ensemble.input_hash == digest))
     if existing is not None:
         return existing, False, []
