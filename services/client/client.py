@@ -515,6 +515,22 @@ class CatalogueClient:
     def iter_catalogue(self, *, page_size: int = 1000, **filters):
         yield from _pages(lambda o, n: self.catalogue(offset=o, limit=n, **filters), page_size)
 
+    def query(self, *, sort: str = "fragment_id", **filters) -> list[dict]:
+        """The whole catalogue as flat rows (:func:`services.api.query.flatten`), filtered on any
+        column of :data:`services.api.query.COLUMNS` (``length_min_m``, ``distance_p50_max_m``,
+        ``tumbling_max_axis_min``, ... see ``LOCAL_FILTERS``; mass, p95 distance, tag and
+        material run on the server) and sorted (``-`` prefix: descending)."""
+        from services.api import query
+
+        return query.query(self, sort=sort, **filters)
+
+    def catalogue_figures(self, rows: list[dict], out_dir, *, range_m: float | None = None) -> dict:
+        """Cross-fragment figures of :meth:`query` rows into ``out_dir`` (distance and speed at
+        range against size and mass with the 1DOF trend); returns name -> path (and ``skipped``)."""
+        from services.api import query
+
+        return query.catalogue_figures(self, rows, out_dir, range_m=range_m)
+
     # ------------------------------------------------------------------ waiting
 
     def _wait(self, fetch, *, what, ok, fraction, timeout_s, poll_s, progress):

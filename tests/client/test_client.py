@@ -94,7 +94,7 @@ def test_workflow_typed_and_deduplicated(catalogue):
         }
         assert cat.create_ensemble(repeat).id == ens.id, "the same request is the same ensemble"
 
-        rows = query.query(cat, tag=tag, sort="-mass_kg")
+        rows = cat.query(tag=tag, sort="-mass_kg")
         assert [r["fragment_id"] for r in rows] == [f.id for f in listed.data]
         mine = [r for r in rows if r["fragment_id"] == frag.id][0]
         assert mine["ensemble_id"] == ens.id and mine["distance_p50_m"] == pytest.approx(grown.distance_p50_m)
