@@ -612,22 +612,18 @@ def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds,
         FLAG[l] = 0
     for c in range(STATE_SIZE):
         for l in range(w):
-            good = math.isfinite(Y1[c, l]) and math.isfinite(F1[c, l])
+            good = math.isfinite(Y1[c, l]) & math.isfinite(F1[c, l])
             FLAG[l] = FLAG[l] if good else 1
     for l in range(w):
         t1 = T0[l] + h
         x = Y1[IX, l]
-        hit = x >= NEXTX[l] or SL[l] + 1 >= max_steps or SL[l] + 1 >= NEXTREC[l]
-        if on0:
-            hit = hit or Y1[IVX, l] - th0 <= 0.0
-        if on1:
-            hit = hit or math.sqrt(Y1[IVX, l] ** 2 + Y1[IVY, l] ** 2 + Y1[IVZ, l] ** 2) - th1 <= 0.0
-        if on2:
-            hit = hit or th2 - x <= 0.0
-        if on3:
-            hit = hit or start_alt + Y1[IZ, l] <= 0.0
-        if on4:
-            hit = hit or th4 - t1 <= 0.0
+        # bitwise, not short-circuit: no branch, so no loop versions per combination of stops
+        hit = (x >= NEXTX[l]) | (SL[l] + 1 >= max_steps) | (SL[l] + 1 >= NEXTREC[l])
+        hit = hit | (on0 & (Y1[IVX, l] - th0 <= 0.0))
+        hit = hit | (on1 & (math.sqrt(Y1[IVX, l] ** 2 + Y1[IVY, l] ** 2 + Y1[IVZ, l] ** 2) - th1 <= 0.0))
+        hit = hit | (on2 & (th2 - x <= 0.0))
+        hit = hit | (on3 & (start_alt + Y1[IZ, l] <= 0.0))
+        hit = hit | (on4 & (th4 - t1 <= 0.0))
         flag = FLAG[l] if not hit else 1
         FLAG[l] = flag
         T0[l] = T0[l] if flag else t1
