@@ -594,7 +594,7 @@ def submit(
 
     Raises :class:`ManifestError` when rows are bad and ``skip_bad_rows`` is false (nothing sent).
     """
-    from services.client.errors import ApiError
+    from services.client.errors import ApiError, AuthError
 
     stream = stream or sys.stderr
     check = Stage("validate", 1, tty=tty, stream=stream)
@@ -620,6 +620,8 @@ def submit(
     for row in rows:
         try:
             f = _fragment(client, row)
+        except AuthError:
+            raise  # a bad key fails every row alike: stop at the first
         except ApiError as exc:  # the server refused what validation let through (e.g. a limit)
             failed[row.name] = f"fragment: {exc.message}"
         else:
@@ -636,6 +638,8 @@ def submit(
                 continue
             try:
                 t = client.create_aero_database(frags[row.name].id, **template.table)
+            except AuthError:
+                raise  # a bad key fails every row alike: stop at the first
             except ApiError as exc:
                 failed[row.name] = f"table: {exc.message}"
             else:
@@ -672,6 +676,8 @@ def submit(
         for body in ensemble_bodies(template, row, frags[row.name].id, table_id):
             try:
                 e = client.create_ensemble(body)
+            except AuthError:
+                raise  # a bad key fails every row alike: stop at the first
             except ApiError as exc:
                 failed[row.name] = f"ensemble {body['label']}: {exc.message}"
             else:
@@ -859,6 +865,30 @@ def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=
 # ------------------------------------------------------------------------------ commands
 
 
+def one_line_errors(func):
+    """Run a command; an unreachable server or an API error becomes one line on stderr (exit 2)."""
+    import functools
+
+    import httpx
+
+    from services.client.errors import ApiError, CatalogueError
+
+    @functools.wraps(func)
+    def run(args) -> int:
+        try:
+            return func(args)
+        except httpx.TransportError as exc:
+            raise ValueError(
+                f"cannot reach the catalogue at {args.api}: {type(exc).__name__}: {exc}"
+            ) from None
+        except ApiError as exc:
+            raise ValueError(f"{exc.status} {exc.code}: {exc.message}") from None
+        except CatalogueError as exc:
+            raise ValueError(str(exc)) from None
+
+    return run
+
+
 def _client(args):
     from services.client import CatalogueClient
 
@@ -904,6 +934,7 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_fetch)
 
 
+@one_line_errors
 def cmd_submit(args) -> int:
     template = load_template(args.template)
     if args.check:
@@ -934,6 +965,7 @@ def cmd_submit(args) -> int:
     return 1 if report["failed"] else 0
 
 
+@one_line_errors
 def cmd_status(args) -> int:
     with _client(args) as client:
         lines = status(client, args.manifest)
@@ -952,6 +984,7 @@ def cmd_status(args) -> int:
     return 0
 
 
+@one_line_errors
 def cmd_fetch(args) -> int:
     with _client(args) as client:
         report = fetch(client, args.manifest, args.out, members_format=args.members_format)

@@ -496,6 +496,12 @@ def add_arguments(p) -> None:
 
 
 def cmd_query(args) -> int:
+    from services.api.batch import one_line_errors
+
+    return one_line_errors(_cmd_query)(args)
+
+
+def _cmd_query(args) -> int:
     import os
     import sys
 

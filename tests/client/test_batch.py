@@ -261,3 +261,22 @@ def test_interrupted_submission_resumes_without_duplicates(server, tmp_path):
 
     table = pq.read_table(tmp_path / "q.parquet")
     assert table.num_rows == 3 and "drift_p95_m" in table.schema.names
+
+
+def test_bad_key_or_unreachable_server_is_one_line(server, tmp_path):
+    shutil.copy(MESHES / "rod-15mm.stl", tmp_path / "r.stl")
+    manifest = _manifest(
+        tmp_path, [{"name": "r", "mesh": "r.stl", "length_unit": "mm", "density_kg_m3": "7001"}]
+    )
+    (tmp_path / "study.toml").write_text(TEMPLATE)
+    before = _count(server)
+    r = _fragcat(
+        ["submit", manifest, "--api", server.url, "--key", "fc_wrong", "--template", "study.toml"], tmp_path
+    )
+    assert r.returncode == 2 and "401 unauthorized" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert _count(server) == before
+    dead = "http://127.0.0.1:9"
+    r = _fragcat(["query", "--api", dead], tmp_path)
+    assert r.returncode == 2 and "cannot reach the catalogue" in r.stderr and "Traceback" not in r.stderr, (
+        r.stderr
+    )
