@@ -890,7 +890,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         table and one copy of the inputs) or the shared process pool (started once per process
         and reused, :func:`shutdown_pool` ends it). None: the process pool when it is running or
         can fork (as fast as threads, measured in docs/benchmarks.md issue 13), threads when it
-        would have to be spawned (a multi-threaded caller: 3-4 s to start a spawned pool).
+        would have to be spawned (a multi-threaded caller: 3-4 s to start a spawned pool) or
+        cannot be started (a daemonic process).
 
     Returns
     -------
@@ -924,9 +925,10 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         common["kernel"] = "lanes"
         common["lanes"] = int(lanes)
         common["coefp"] = _lanes.pad_table(common["coef"])
-    if parallel is None:
-        parallel = "processes" if pool_start_method(2) in ("running", "fork") else "threads"
     daemon = multiprocessing.current_process().daemon
+    if parallel is None:
+        # a daemonic process (e.g. a Celery prefork child) may not start children: threads
+        parallel = "processes" if (not daemon and pool_start_method(2) in ("running", "fork")) else "threads"
     if workers is None:
         # A daemonic process (e.g. a Celery prefork child) may not start children: stay in-process.
         workers = _available_cores() if (n >= _MIN_MEMBERS_FOR_PROCESSES and not daemon) else 1

@@ -206,6 +206,32 @@ def test_histories_equal_the_scalar_kernels(fragment_body, every):
     assert {"horizontal_speed", "time", "failed"} <= set(ref.stop_reason)
 
 
+def _fly_in_daemon(queue):
+    from fragmodel.flight import Body
+
+    from .conftest import table_5_1_inertia
+
+    body = Body(0.045, table_5_1_inertia())
+    res = fly_batch(body, TABLE, _states(40), FlightConfig(stops=T_SHORT), workers=2)
+    queue.put((res.parallel, res.position_m))
+
+
+def test_a_daemonic_process_flies_on_threads(fragment_body):
+    """A Celery prefork child is daemonic and may not start processes: workers=2 there runs on
+    threads (it used to raise) and gives the same members."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_fly_in_daemon, args=(queue,), daemon=True)
+    proc.start()
+    parallel, pos = queue.get(timeout=120)
+    proc.join(timeout=30)
+    assert parallel == "threads"
+    ref = fly_batch(fragment_body, TABLE, _states(40), FlightConfig(stops=T_SHORT), workers=1)
+    np.testing.assert_array_equal(pos, ref.position_m)
+
+
 def test_unsupported_features_fall_back_to_the_scalar_kernel_and_say_so(fragment_body):
     y = _states(3)
     adaptive = FlightConfig(stops=T_SHORT, integrator=IntegratorConfig(method="adaptive"))
