@@ -29,6 +29,28 @@ from services.catalog.ensembles.service import (
 from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
 
+#: (ensemble input hash, members requested, aero table blob) -> EnsembleSpec, per process
+_SPECS: dict[tuple, object] = {}
+
+
+def _spec(session, ctx: JobContext, ensemble: Ensemble):
+    """The ensemble's spec, built once per process (a worker runs many batches of one ensemble;
+    extending it changes ``n_requested`` and so the key)."""
+    from services.catalog.aero.models import AeroDatabase
+
+    table_sha = None
+    if ensemble.aero_database_id is not None:
+        db = session.get(AeroDatabase, ensemble.aero_database_id)
+        table_sha = db.table_sha256 if db is not None else None
+    key = (ensemble.input_hash, ensemble.n_requested, table_sha)
+    spec = _SPECS.get(key)
+    if spec is None:
+        spec = _science(session=session, blobs=ctx.blobs, ensemble=ensemble, mesh=False)
+        if len(_SPECS) >= 8:
+            _SPECS.pop(next(iter(_SPECS)))
+        _SPECS[key] = spec
+    return spec
+
 
 def run_batch(ctx: JobContext) -> list[int]:
     from fragmodel.ensemble.run import run_members
@@ -38,7 +60,7 @@ def run_batch(ctx: JobContext) -> list[int]:
         ensemble = session.get(Ensemble, ctx.ensemble_id)
         if ensemble is None:
             raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
-        spec = _science(session=session, blobs=ctx.blobs, ensemble=ensemble)
+        spec = _spec(session, ctx, ensemble)
         queued = ensemble.status == "queued"
     if queued:  # visible progress; one transaction fewer for every later batch
         with ctx.sessions.begin() as session:

@@ -192,12 +192,17 @@ def check_flight(spec) -> None:
             )
 
 
-def _science(*, session: Session, blobs: BlobStore, ensemble: Ensemble, n: int | None = None):
+def _science(
+    *, session: Session, blobs: BlobStore, ensemble: Ensemble, n: int | None = None, mesh: bool = True
+):
+    """The ``EnsembleSpec`` of a stored ensemble. ``mesh=False`` builds the fragment from its
+    stored mass properties (the same floats the mesh gave) without reading and re-validating the
+    mesh: what a batch needs to fly (re-validating cost ~0.3 s a job on the example fragment)."""
     from fragmodel.aero import table_for_fragment
     from fragmodel.ensemble.spec import EnsembleSpec
 
     fragment = session.get(Fragment, ensemble.fragment_id)
-    science = fragments.science_fragment(fragment=fragment, blobs=blobs)
+    science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=mesh)
     table = None
     if ensemble.aero_database_id is not None:
         table = aero.load_table(blobs=blobs, row=session.get(AeroDatabase, ensemble.aero_database_id))

@@ -1,0 +1,228 @@
+"""Scaling evidence of the Celery fleet (issue 10), measured side by side in one run.
+
+* Overhead per job: ``execute_job`` in this process on ensemble batches of several sizes (the
+  example fragment on a Newtonian table, the report's orientation-study flight), split into the
+  compute (``run_members``, recorded by the batch itself) and the rest (claim, reads, member
+  insert, counter, summary, commits); the batch size at which the rest is below 5 %.
+* Members per second end to end (POST to ``done``) with 1 and 2 ``fragcat worker`` processes,
+  against ``run_members`` (``fly_batch``) on the same members with 1 and 2 processes.
+* The member insert rate PostgreSQL sustains on this path (the batch's executemany INSERT with
+  ON CONFLICT DO NOTHING RETURNING), rows/s.
+
+Needs PostgreSQL at 127.0.0.1:5432 (user postgres, trust) and redis-server on PATH (a private
+one is started). Uses a throw-away database.
+
+    .venv/bin/python bench/bench_fleet.py --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from services.catalog.db import session_scope  # noqa: E402
+from services.catalog.ensembles.models import Ensemble  # noqa: E402
+from tests.worker.conftest import Fleet, wait_until  # noqa: E402
+
+FLIGHT = {
+    "stop": {"horizontal_speed_m_s": 1000.0},
+    "options": {"integrator": {"method": "rk4", "dt_s": 1e-5}},
+}
+
+
+def _ensemble(client, fid, aid, n, seed):
+    r = client.post(
+        "/ensembles", json={"fragment_id": fid, "aero_database_id": aid, "n": n, "seed": seed, **FLIGHT}
+    )
+    assert r.status_code == 202, r.text
+    return r.json()
+
+
+def _wait_done(url, eid, timeout_s=900):
+    def done():
+        with session_scope(url) as s:
+            e = s.get(Ensemble, eid)
+            if e.status == "failed":
+                raise RuntimeError(e.error)
+            return e.status == "done"
+
+    wait_until(done, timeout_s, f"ensemble {eid}", interval_s=0.05)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--members", type=int, default=1000, help="members of the end-to-end ensembles")
+    ap.add_argument("--batch", type=int, default=100, help="members per job in the end-to-end runs")
+    ap.add_argument("--step-deg", type=float, default=5.0)
+    args = ap.parse_args()
+
+    from fragmodel.ensemble.run import run_members
+    from fragmodel.geometry import example_fragment_path
+    from services.catalog.blobs.store import BlobStore, make_backend
+    from services.catalog.ensembles.service import _science
+    from services.catalog.jobs.execute import execute_job
+
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    fleet = Fleet(
+        ("127.0.0.1", 5432),
+        Path(tempfile.mkdtemp(prefix="fragcat-fleet-")),
+        ensemble_batch_size=args.batch,
+        max_ensemble_members=100_000,
+        job_lease_s=30.0,
+    )
+    try:
+        client = fleet.start_api()
+        path = Path(example_fragment_path())
+        up = client.post(
+            "/fragments",
+            files={"mesh": (path.name, path.read_bytes(), "model/stl")},
+            data={"length_unit": "mm", "density_kg_m3": "7800", "name": "example"},
+        )
+        fid = up.json()["id"]
+        aero_worker = fleet.worker(queues="aero", concurrency=2).wait_ready()
+        t = client.post(
+            f"/fragments/{fid}/aero-databases", json={"mach": [2.5, 4.0, 7.5], "step_deg": args.step_deg}
+        ).json()
+        wait_until(lambda: client.get(t["url"]).json()["status"] == "ready", 600, "the table")
+        aero_worker.stop()
+        aid = t["id"]
+        blobs = BlobStore(make_backend(fleet.settings.blob_location, None))
+        settings = fleet.settings
+
+        # ---------------------------------------------------------------- A: overhead per job
+        print("\nA. per job, in this process (execute_job; no broker): compute vs the rest", flush=True)
+        print("batch  jobs  total/job ms  compute/job ms  rest/job ms  rest %  per-member compute ms")
+        rest_ms = []
+        seed = 100
+        for batch in (10, 50, 200):
+            rows = []
+            for _ in range(args.repeats):
+                seed += 1
+                s2 = settings.model_copy(update={"ensemble_batch_size": batch})
+                from services.catalog.ensembles import service as ens_service
+
+                with session_scope(fleet.direct_url) as s:
+                    row, _, ids = ens_service.create_ensemble(
+                        session=s,
+                        blobs=blobs,
+                        fragment_id=fid,
+                        aero_database_id=aid,
+                        n=batch * 4,
+                        seed=seed,
+                        stop=FLIGHT["stop"],
+                        options=FLIGHT["options"],
+                        sampling=None,
+                        aero_model=None,
+                        label="bench",
+                        max_members=100_000,
+                        batch_size=batch,
+                    )
+                    eid = row.id
+                execute_job(ids[0], s2)  # warm (numba cache, table cache)
+                t0 = time.perf_counter()
+                for j in ids[1:]:
+                    execute_job(j, s2)
+                total = (time.perf_counter() - t0) / (len(ids) - 1)
+                with session_scope(fleet.direct_url) as s:
+                    compute = s.get(Ensemble, eid).compute_time_s / len(ids)
+                rows.append((total, compute))
+            total = statistics.median(r[0] for r in rows)
+            compute = statistics.median(r[1] for r in rows)
+            rest = total - compute
+            rest_ms.append(rest * 1e3)
+            print(
+                f"{batch:5d}  {3 * args.repeats:4d}  {total * 1e3:12.1f}  {compute * 1e3:14.1f}  "
+                f"{rest * 1e3:11.1f}  {100 * rest / total:6.1f}  {compute / batch * 1e3:10.3f}",
+                flush=True,
+            )
+        per_member = compute / 200
+        rest = statistics.median(rest_ms) / 1e3
+        print(
+            f"batch size for rest < 5 % of the job: {rest / (0.05 / 0.95 * per_member):.0f} members "
+            f"(rest {rest * 1e3:.1f} ms per job, {per_member * 1e3:.3f} ms compute per member)"
+        )
+
+        # ---------------------------------------------------------------- B: end to end
+        print(f"\nB. members/s end to end, {args.members} members, {args.batch} per job", flush=True)
+        with session_scope(fleet.direct_url) as s:
+            spec_eid = _ensemble(client, fid, aid, args.members, 1)["id"]
+        workers = []
+        for n_workers in (1, 2):
+            while len(workers) < n_workers:
+                workers.append(fleet.worker(queues="trajectories", concurrency=1).wait_ready())
+            times = []
+            for r in range(args.repeats):
+                e = _ensemble(client, fid, aid, args.members, 1000 * n_workers + r)
+                t0 = time.perf_counter()
+                _wait_done(fleet.direct_url, e["id"])
+                times.append(time.perf_counter() - t0)
+            wall = statistics.median(times)
+            print(
+                f"fleet, {n_workers} worker process(es): {wall:7.2f} s  "
+                f"{args.members / wall:8.0f} members/s (runs {', '.join(f'{x:.2f}' for x in times)})",
+                flush=True,
+            )
+        with session_scope(fleet.direct_url) as s:
+            spec = _science(session=s, blobs=blobs, ensemble=s.get(Ensemble, spec_eid))
+        for w in (1, 2):
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                run_members(spec, indices=np.arange(args.members), workers=w, progress=False)
+                times.append(time.perf_counter() - t0)
+            wall = statistics.median(times)
+            print(
+                f"run_members (fly_batch), workers={w}: {wall:7.2f} s  {args.members / wall:8.0f} members/s  "
+                f"(runs {', '.join(f'{x:.2f}' for x in times)})",
+                flush=True,
+            )
+        for w in workers:
+            w.stop()
+
+        # ---------------------------------------------------------------- C: insert rate
+        print("\nC. member insert rate (the batch's executemany INSERT ... ON CONFLICT DO NOTHING RETURNING)")
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        from services.catalog.ensembles.handlers import INSERT_ROWS
+        from services.catalog.ensembles.models import TrajectoryMember
+        from services.catalog.ensembles.service import _member_rows
+
+        res = run_members(spec, indices=np.arange(200), workers=1, progress=False)
+        template = _member_rows(spec_eid, res, [None] * 200)
+        stmt = (
+            pg_insert(TrajectoryMember)
+            .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
+            .returning(TrajectoryMember.member_index)
+        )
+        rates = []
+        base = 10_000_000
+        for r in range(args.repeats):
+            n_rows = 20_000
+            values = [dict(template[i % 200], member_index=base + r * n_rows + i) for i in range(n_rows)]
+            t0 = time.perf_counter()
+            with session_scope(fleet.direct_url) as s:
+                for k in range(0, n_rows, INSERT_ROWS):
+                    s.execute(stmt, values[k : k + INSERT_ROWS]).all()
+            rates.append(n_rows / (time.perf_counter() - t0))
+        print(
+            f"{statistics.median(rates):,.0f} rows/s "
+            f"(runs {', '.join(f'{x:,.0f}' for x in rates)}), one connection"
+        )
+        print(f"\nload average at end: {os.getloadavg()}")
+    finally:
+        fleet.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
