@@ -233,8 +233,28 @@ def test_browse_filter_open_and_watch_progress(server, driver, tmp_path):
 
         # a mass-properties fragment page and an unknown id: no broken images, a 404 page
         other = [f for f in cat.iter_fragments() if f.name == "given-by-mass"][0]
+        plain = cat.wait_ensemble(
+            cat.create_ensemble(
+                other.id,
+                aero={"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4},
+                n=3,
+                stop={"horizontal_speed_m_s": 1500.0},
+            ),
+            timeout_s=120,
+        )
         driver.get(server.url + f"/ui/fragments/{other.id}")
         assert "given by its mass properties" in driver.find_element(By.CSS_SELECTOR, ".lead").text
+        assert not driver.find_elements(By.CSS_SELECTOR, "img[src$='mesh.png']"), "no mesh, no mesh image"
+        # no histories: the API warns that tumbling is not classified; the page shows its warnings
+        assert [w["kind"] for w in plain.warnings] == ["tumbling_not_classified"], plain.warnings
+        block = driver.find_element(By.CSS_SELECTOR, ".warnings").text
+        assert "tumbling_not_classified" in block and "history_every" in block, block
+        figs = [
+            Path(i.get_attribute("src")).name for i in driver.find_elements(By.CSS_SELECTOR, ".figures img")
+        ]
+        assert figs == ["distance_histogram.png", "angular_speed_histogram.png"], figs
+        _scroll_all_images_into_view(driver)
+        _wait(lambda: not _images_loaded(driver), "the histograms loaded", timeout_s=60)
         driver.get(server.url + "/ui/fragments/999999")
         assert driver.find_element(By.TAG_NAME, "h1").text == "Fragment not found"
         del plate
