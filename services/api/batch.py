@@ -489,7 +489,9 @@ def save_state(manifest, state: dict) -> None:
 class Stage:
     """Progress of one stage: a tqdm bar on a terminal, plain log lines otherwise."""
 
-    def __init__(self, name: str, total: int, *, tty: bool | None = None, stream=None) -> None:
+    def __init__(
+        self, name: str, total: int, *, tty: bool | None = None, stream=None, unit: str = "row"
+    ) -> None:
         self.name, self.total, self.done = name, total, 0
         self.stream = stream or sys.stderr
         self.tty = self.stream.isatty() if tty is None else tty
@@ -498,7 +500,7 @@ class Stage:
         if self.tty:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=name, unit="row", file=self.stream, leave=True)
+            self._bar = tqdm(total=total, desc=name, unit=unit, file=self.stream, leave=True)
         else:
             self.log(f"{name}: {total} to do")
 
@@ -708,7 +710,7 @@ def wait_ensembles(client, state: dict, *, tty=None, stream=None, timeout_s=3600
     ]
     states = {eid: client.get_ensemble(eid) for _, _, eid in ids}
     total = sum(e.n_requested for e in states.values())
-    stage = Stage("members", total, tty=tty, stream=stream)
+    stage = Stage("members", total, tty=tty, stream=stream, unit="member")
     t0 = time.monotonic()
     while True:
         states = {eid: client.get_ensemble(eid) for _, _, eid in ids}
@@ -817,7 +819,7 @@ def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=
     written, skipped, stats, main_rows = [], [], [], []
     items = sorted(state["rows"].items(), key=lambda kv: kv[1].get("line", 0))
     n_ens = sum(len(r.get("ensembles") or {}) for _, r in items)
-    stage = Stage("fetch", n_ens, stream=stream)
+    stage = Stage("fetch", n_ens, stream=stream, unit="ensemble")
     for name, r in items:
         frag = client.get_fragment(r["fragment_id"])
         for label, eid in (r.get("ensembles") or {}).items():
