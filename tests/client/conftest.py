@@ -75,3 +75,11 @@ def postgres(settings, api_key):  # noqa: F811 - the imported fixtures
 def catalogue(request):
     """Each client test runs against both servers."""
     return request.getfixturevalue(request.param)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests on the PostgreSQL server are ``service`` tests (``-m "not service"`` skips them)."""
+    for item in items:
+        callspec = getattr(item, "callspec", None)
+        if callspec is not None and callspec.params.get("catalogue") == "postgres":
+            item.add_marker(pytest.mark.service)
