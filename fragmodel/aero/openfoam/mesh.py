@@ -371,6 +371,10 @@ def mesh_fragment(body_mesh, reference_length_m: float, settings: MeshSettings, 
         gmsh.model.addPhysicalGroup(2, [2], name=FARFIELD_PATCH)
         gmsh.model.addPhysicalGroup(3, [30] + layer_volumes, name="fluid")
         gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+        # sliver tetrahedra (a few micrometres thick next to the wall) would set the explicit
+        # time step: optimise the tetrahedra (gmsh and Netgen optimisers)
+        gmsh.option.setNumber("Mesh.Optimize", 1)
+        gmsh.option.setNumber("Mesh.OptimizeNetgen", 1)
         gmsh.option.setNumber("Mesh.RandomSeed", 1)
         gmsh.option.setNumber("Mesh.MshFileVersion", 2.2)
         gmsh.model.mesh.generate(3)
