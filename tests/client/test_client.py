@@ -211,3 +211,39 @@ def test_one_dof_inputs_match_the_closed_form_flight(catalogue):
     # RK4 at 1e-5 s with the stop located by the event search: far below 1e-6 relative
     assert ens.distance_p05_m == pytest.approx(exact, rel=1e-6), (ens.distance_p05_m, exact)
     assert ens.distance_max_m == pytest.approx(exact, rel=1e-6), "attitude cannot matter for constant drag"
+
+
+def test_async_client_runs_ensembles_concurrently(embedded):
+    import asyncio
+
+    from services.client import AsyncCatalogueClient
+
+    async def main():
+        async with AsyncCatalogueClient(embedded.url, embedded.key) as cat:
+            frag = await cat.create_fragment(
+                name="async", mass_kg=0.025, inertia_kg_m2=[[2e-6, 0, 0], [0, 3e-6, 0], [0, 0, 4e-6]]
+            )
+            aero = {"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4}
+            created = await asyncio.gather(
+                *(
+                    cat.create_ensemble(
+                        fragment_id=frag.id, aero=aero, n=3, seed=s, stop={"horizontal_speed_m_s": 1800.0}
+                    )
+                    for s in range(3)
+                )
+            )
+            again = await cat.create_ensemble(
+                fragment_id=frag.id, aero=aero, n=3, seed=0, stop={"horizontal_speed_m_s": 1800.0}
+            )
+            done = await asyncio.gather(*(cat.wait_ensemble(e, timeout_s=120) for e in created))
+            page = await cat.members_page(done[0].id, sort="-distance_m")
+            png = await cat.figure(done[0].id)
+            with pytest.raises(NotFoundError):
+                await cat.get_fragment(2**31 - 3)
+            return created, again, done, page, png
+
+    created, again, done, page, png = asyncio.run(main())
+    assert len({e.id for e in created}) == 3 and again.id == created[0].id
+    assert all(e.status == "done" and e.n_done == 3 for e in done)
+    assert page.count == 3 and page.data[0].distance_m >= page.data[-1].distance_m
+    assert png.startswith(PNG)
