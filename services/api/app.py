@@ -46,6 +46,7 @@ def create_app(
     runner : the job runner (default: the one the settings ask for)
     start_runner : start the runner (and its reaper) with the app's lifespan
     """
+    from services.api.aero.cfd_routes import router as cfd_router
     from services.api.aero.routes import router as aero_router
     from services.api.ensembles.routes import router as ensembles_router
     from services.api.fragments.routes import router as fragments_router
@@ -88,7 +89,8 @@ def create_app(
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
-    for router in (system_router, metrics_router, fragments_router, aero_router, ensembles_router):
+    routers = (system_router, metrics_router, fragments_router, aero_router, cfd_router, ensembles_router)
+    for router in routers:
         app.include_router(router)
     from services.api import web
 

@@ -102,6 +102,8 @@ def run_assemble(ctx: JobContext) -> list[int]:
 
     with ctx.sessions() as session:
         db = session.get(AeroDatabase, ctx.aero_database_id)
+        if db is not None and db.method == "openfoam":
+            return run_assemble_cfd(ctx)
         plan = TablePlan.from_dict(db.parameters["plan"])
         chunks = list(
             session.execute(
@@ -142,3 +144,296 @@ def on_failed(session: Session, job: Job) -> None:
         .where(AeroDatabase.id == job.aero_database_id)
         .values(status="failed", error=f"job {job.id} ({job.kind}) failed: {job.error}", finished_at=utcnow())
     )
+
+
+# ------------------------------------------------------------------------------ flow solver
+
+
+def _locked_database(session, database_id: int) -> AeroDatabase:
+    db = session.scalar(select(AeroDatabase).where(AeroDatabase.id == database_id).with_for_update())
+    if db is None:
+        raise ValueError(f"aero database {database_id} no longer exists")
+    return db
+
+
+def _science_of(ctx: JobContext):
+    with ctx.sessions() as session:
+        db = session.get(AeroDatabase, ctx.aero_database_id)
+        if db is None:
+            raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
+        fragment = session.get(Fragment, db.fragment_id)
+        science = fragments.science_fragment(fragment=fragment, blobs=ctx.blobs)
+        return db, science
+
+
+def _require_openfoam() -> None:
+    from fragmodel.aero.openfoam import missing_programs
+
+    missing = missing_programs()
+    if missing:  # permanent on this worker: say which programs, not a traceback
+        raise RuntimeError(f"this worker cannot run method 'openfoam': {', '.join(missing)} not installed")
+
+
+def run_cfd_mesh(ctx: JobContext) -> list[int]:
+    """Mesh the fragment once, store the polyMesh archive, enqueue one job per orientation."""
+    import tempfile
+    from pathlib import Path
+
+    from fragmodel.aero.build import TablePlan, resolve_body
+    from fragmodel.aero.openfoam import mesh_fragment, mesh_info
+    from fragmodel.aero.openfoam.provider import OpenFOAMOptions
+    from services.catalog.aero import cfd
+
+    _require_openfoam()
+    db, science = _science_of(ctx)
+    plan = TablePlan.from_dict(db.parameters["plan"])
+    body, _com, _length, _info = resolve_body(science)
+    settings = OpenFOAMOptions.from_dict(plan.options).mesh_settings()
+    with tempfile.TemporaryDirectory(prefix="fragcat-cfd-mesh-") as tmp:
+        archive = mesh_fragment(body, plan.reference_length_m, settings, Path(tmp))
+    follow = []
+    with ctx.sessions.begin() as session:
+        db = _locked_database(session, ctx.aero_database_id)
+        sha = ctx.blobs.put(session=session, data=archive, media_type=cfd.MESH_MEDIA_TYPE)
+        ctx.finish(session, result_sha256=sha)
+        params = dict(db.parameters)
+        params["cfd"] = {**params["cfd"], "mesh_sha256": sha, "mesh": mesh_info(archive)}
+        db.parameters = params
+        db.status = "running"
+        for p in cfd.orientation_jobs(db):
+            job_id, created = jobs.enqueue(
+                session=session,
+                kind="cfd_orientation",
+                input_hash=input_hash(
+                    "aero/openfoam/orientation", {"database": db.input_hash, "index": p["index"]}
+                ),
+                payload=p,
+                aero_database_id=db.id,
+            )
+            if created:
+                follow.append(job_id)
+    return follow
+
+
+def run_cfd_orientation(ctx: JobContext) -> list[int]:
+    """One flow-solver run (with its one safer retry); a failure is recorded, not fatal."""
+    import json
+    import math
+    import tempfile
+    from pathlib import Path
+
+    from fragmodel.aero.build import TablePlan
+    from fragmodel.aero.openfoam import CFDFailure, run_orientation_with_retry
+    from fragmodel.aero.openfoam.provider import OpenFOAMOptions
+    from fragmodel.frames import alpha_beta_from_direction
+    from services.catalog.aero import cfd
+
+    _require_openfoam()
+    with ctx.sessions() as session:
+        db = session.get(AeroDatabase, ctx.aero_database_id)
+        if db is None:
+            raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
+        plan = TablePlan.from_dict(db.parameters["plan"])
+        mesh_sha = db.parameters["cfd"]["mesh_sha256"]
+    archive = ctx.blobs.get(mesh_sha)
+    p = ctx.payload
+    mach = plan.compute_mach[p["mach_index"]]
+    a, b = (math.degrees(float(x)) for x in alpha_beta_from_direction(plan.directions()[p["node"]]))
+    solver = OpenFOAMOptions.from_dict(plan.options).solver_settings()
+    record: dict = {"alpha_deg": a, "beta_deg": b, "mach": mach}
+    blobs_out: dict[str, tuple[bytes, str]] = {}
+    with tempfile.TemporaryDirectory(prefix="fragcat-cfd-") as tmp:
+        try:
+            r, failures = run_orientation_with_retry(
+                archive, a, b, mach, plan.reference_area_m2, plan.reference_length_m, solver, Path(tmp)
+            )
+            record.update(
+                failed=False,
+                coefficients=[float(x) for x in r.coefficients],
+                settled=bool(r.settled),
+                steps=int(r.steps),
+                cells=int(r.cells),
+                wall_s=float(r.wall_s),
+                flow_throughs=float(r.flow_throughs),
+                relative_change=float(r.relative_change),
+                retried=bool(failures),
+                first_failure=(str(failures[0].message) if failures else None),
+                first_failure_log_tail=(failures[0].log_tail if failures else None),
+            )
+            blobs_out["log_sha256"] = (r.log, cfd.LOG_MEDIA_TYPE)
+            blobs_out["history_sha256"] = (r.history_csv, cfd.HISTORY_MEDIA_TYPE)
+        except CFDFailure as exc:
+            first = exc.__context__ if isinstance(exc.__context__, CFDFailure) else None
+            record.update(
+                failed=True,
+                reason=exc.reason,
+                error=exc.message,
+                log_tail=exc.log_tail,
+                steps=int(exc.steps),
+                wall_s=float(exc.wall_s),
+                retried=True,
+                first_failure=(first.message if first else None),
+            )
+            if exc.log:
+                blobs_out["log_sha256"] = (exc.log, cfd.LOG_MEDIA_TYPE)
+            if exc.history_csv:
+                blobs_out["history_sha256"] = (exc.history_csv, cfd.HISTORY_MEDIA_TYPE)
+    follow = []
+    with ctx.sessions.begin() as session:
+        db = _locked_database(session, ctx.aero_database_id)
+        for key, (data, media) in blobs_out.items():
+            record[key] = ctx.blobs.put(session=session, data=data, media_type=media)
+        sha = ctx.blobs.put(
+            session=session, data=json.dumps(record).encode(), media_type=cfd.RESULT_MEDIA_TYPE
+        )
+        ctx.finish(session, result_sha256=sha)
+        db.chunks_done = db.chunks_done + 1
+        session.flush()
+        if db.chunks_done == db.chunks_total:
+            job_id, created = jobs.enqueue(
+                session=session,
+                kind="aero_assemble",
+                input_hash=input_hash("aero/assemble", {"database": db.input_hash}),
+                payload={},
+                aero_database_id=db.id,
+            )
+            if created:
+                follow.append(job_id)
+    return follow
+
+
+#: the correction is fitted (and cross-validated) from this many CFD directions per Mach up
+MIN_CFD_FOR_FIT = 4
+
+
+def _cfd_at_nodes(table, cfd_by_mach: dict, planes) -> object:
+    """Too few CFD directions to fit a correction: the CFD values at their nodes (and mirror
+    images), the uncorrected surrogate elsewhere; provenance codes as the corrected table's."""
+    import math
+    from dataclasses import replace
+
+    from fragmodel.aero.correction import PROVENANCE_CODES, mirror_data
+
+    coefs = table.coefficients.copy()
+    prov = np.asarray(table.flags.get("provenance", np.full(coefs.shape[:3], 2)), dtype=int).copy()
+    grid = table.directions().reshape(-1, 3)
+    cos_tol = math.cos(math.radians(1e-3))
+    for mach, (dirs, values) in cfd_by_mach.items():
+        im = int(np.flatnonzero(np.abs(table.mach - float(mach)) < 1e-9)[0])
+        md, _, (mc,) = mirror_data(dirs, values, planes=planes)
+        cosang = grid @ md.T
+        hit = cosang.max(axis=1) >= cos_tol
+        layer = coefs[im].reshape(-1, 6)
+        code = prov[im].reshape(-1)
+        layer[hit] = mc[cosang[hit].argmax(axis=1)]
+        code[hit] = 1
+    flags = {
+        **table.flags,
+        "provenance": prov.tolist(),
+        "provenance_codes": {str(k): v for k, v in PROVENANCE_CODES.items()},
+    }
+    return replace(table, coefficients=coefs, flags=flags, method=f"{table.method.split('+')[0]}+cfd")
+
+
+def run_assemble_cfd(ctx: JobContext) -> list[int]:
+    """The whole table from the orientations: exact CFD where every node ran, else CFD at its
+    directions and the CFD-corrected surrogate elsewhere (provenance per node)."""
+    import json
+
+    from fragmodel.aero.build import TablePlan, assemble_table, build_table, resolve_body
+    from fragmodel.aero.correction import corrected_table, newtonian_parts
+
+    db, science = _science_of(ctx)
+    plan = TablePlan.from_dict(db.parameters["plan"])
+    with ctx.sessions() as session:
+        rows = list(
+            session.execute(
+                select(Job.payload, Job.result_sha256).where(
+                    Job.aero_database_id == db.id, Job.kind == "cfd_orientation", Job.status == "done"
+                )
+            )
+        )
+    d = plan.directions()
+    nc, k = len(plan.compute_mach), len(d)
+    results = np.full((nc, k, 6), np.nan)
+    failed = 0
+    for payload, sha in rows:
+        record = json.loads(ctx.blobs.get(sha))
+        if record.get("failed"):
+            failed += 1
+            continue
+        results[payload["mach_index"], payload["node"]] = record["coefficients"]
+    if len(rows) != db.chunks_total:
+        raise ValueError(f"aero database {db.id}: {len(rows)} of {db.chunks_total} orientations done")
+    if np.all(np.isnan(results[..., 0])):
+        raise ValueError(f"aero database {db.id}: every one of its {db.chunks_total} flow-solver runs failed")
+    if not np.any(np.isnan(results)):
+        table = assemble_table(plan, results)
+        table.flags["provenance_summary"] = {"cfd": int(k * nc)}
+    else:
+        body, _com, _l, _info = resolve_body(science)
+        surrogate = build_table(
+            science,
+            plan.mach,
+            plan.step_deg,
+            method="newtonian",
+            symmetry=list(plan.planes),
+            reference_area_m2=plan.reference_area_m2,
+            reference_length_m=plan.reference_length_m,
+        )
+        grid = surrogate.directions().reshape(-1, 3)
+        base = surrogate.coefficients.copy()
+        for im, m in enumerate(surrogate.mach):
+            base[im] = newtonian_parts(
+                body, grid, max(float(m), 1.2), plan.reference_area_m2, plan.reference_length_m
+            )[1].reshape(base[im].shape)
+        from dataclasses import replace
+
+        base_table = replace(surrogate, coefficients=base)
+        cfd_by_mach, too_few = {}, {}
+        for im, m in enumerate(plan.compute_mach):
+            ok = ~np.isnan(results[im, :, 0])
+            if ok.sum() >= MIN_CFD_FOR_FIT:
+                cfd_by_mach[m] = (d[ok], results[im, ok])
+            elif ok.any():
+                too_few[m] = (d[ok], results[im, ok])
+        table = (
+            corrected_table(surrogate, cfd_by_mach, base_table=base_table, symmetry_planes=plan.planes)
+            if cfd_by_mach
+            else surrogate
+        )
+        if too_few:
+            table = _cfd_at_nodes(table, too_few, plan.planes)
+        table.flags["cfd_failed_orientations"] = failed
+        table.flags["cfd_not_fitted_mach"] = sorted(too_few)
+    with ctx.sessions.begin() as session:
+        db = _locked_database(session, ctx.aero_database_id)
+        _store_table(session=session, blobs=ctx.blobs, row=db, table=table)
+        extra = []
+        if table.flags.get("cfd_not_fitted_mach"):
+            extra.append(
+                {
+                    "kind": "cfd_correction_not_fitted",
+                    "count": len(table.flags["cfd_not_fitted_mach"]),
+                    "mach": table.flags["cfd_not_fitted_mach"],
+                    "message": f"fewer than {MIN_CFD_FOR_FIT} successful CFD directions at Mach "
+                    f"{table.flags['cfd_not_fitted_mach']}: CFD values at their nodes, the uncorrected "
+                    "surrogate elsewhere (no correction fitted)",
+                }
+            )
+        if extra:
+            db.warnings = list(db.warnings or []) + extra
+        if failed:
+            db.warnings = list(db.warnings or []) + [
+                {
+                    "kind": "cfd_orientations_failed",
+                    "count": failed,
+                    "message": f"{failed} of {db.chunks_total} flow-solver runs failed (after one safer "
+                    "retry); the corrected surrogate fills their nodes (GET .../orientations has their "
+                    "log tails)",
+                }
+            ]
+        db.status = "ready"
+        db.finished_at = utcnow()
+        ctx.finish(session)
+    return []

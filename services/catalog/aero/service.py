@@ -35,8 +35,11 @@ TABLE_MEDIA_TYPE = "application/x-fragmodel-coefficient-table+npz"
 
 
 def available_methods() -> list[str]:
+    """Methods this server can compute: the surrogate, and ``openfoam`` where it is installed."""
     from fragmodel.aero import providers
+    from services.catalog.aero.cfd import register_if_available
 
+    register_if_available()
     return providers()
 
 
@@ -66,6 +69,8 @@ def create_computed(
     from fragmodel.aero.build import plan_table
     from fragmodel.aero.table import direction_grid
 
+    if method == "openfoam":  # one flow-solver job per orientation (services/catalog/aero/cfd.py)
+        return _create_cfd_checked(**locals())
     if method not in available_methods():
         raise Invalid(
             f"unknown method {method!r}; available: {', '.join(available_methods())} (or import a CSV table)",
@@ -146,6 +151,33 @@ def create_computed(
         )
         ids.append(job_id)
     return row, True, ids
+
+
+def _create_cfd_checked(
+    *, session, blobs, fragment, method, mach, step_deg, symmetry, options, reference_area_m2,
+    reference_length_m, chunk_directions, max_points, **_
+):
+    from services.catalog.aero.cfd import create_cfd
+
+    if not mach:
+        raise Invalid("mach must list at least one Mach number", field="mach")
+    if fragment.source != "mesh":
+        raise Invalid(
+            f"fragment {fragment.id} has no mesh (it was given by its mass properties); "
+            "a flow-solver table needs a surface mesh",
+            field="fragment_id",
+        )
+    return create_cfd(
+        session=session,
+        blobs=blobs,
+        fragment=fragment,
+        mach=mach,
+        step_deg=step_deg,
+        symmetry=symmetry,
+        options=options,
+        reference_area_m2=reference_area_m2,
+        reference_length_m=reference_length_m,
+    )
 
 
 def import_csv(

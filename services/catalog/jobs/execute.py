@@ -48,6 +48,8 @@ HANDLERS: dict[str, Handler] = {
     "aero_chunk": Handler(aero_handlers.run_chunk, aero_handlers.on_failed),
     "aero_assemble": Handler(aero_handlers.run_assemble, aero_handlers.on_failed),
     "ensemble_batch": Handler(ensemble_handlers.run_batch, ensemble_handlers.on_failed),
+    "cfd_mesh": Handler(aero_handlers.run_cfd_mesh, aero_handlers.on_failed),
+    "cfd_orientation": Handler(aero_handlers.run_cfd_orientation, aero_handlers.on_failed),
 }
 
 
