@@ -135,6 +135,7 @@ class LocalJobRunner:
         self._retired: list[Executor] = []
         self._timers: list[threading.Timer] = []
         self._last_sweep_error: str | None = None
+        self._resend_all = False
         self.sessions = session_factory(settings.database_url_value)
 
     # ---------------------------------------------------------------- lifecycle
@@ -254,6 +255,9 @@ class LocalJobRunner:
         if old is not None:
             log.info("job pool replaced (%s)", why)
             old.shutdown(wait=False, cancel_futures=why == "broken")
+        if why == "broken":  # its queued jobs were cancelled: the next sweep sends every queued job
+            self._resend_all = True
+            self._wake.set()
             self._retired = [ex for ex in self._retired if _pool_processes(ex)] + [old]
 
     def _done(self, job_id: int, future: Future) -> None:
@@ -302,10 +306,13 @@ class LocalJobRunner:
         first = True  # at start this runner holds nothing in memory: publish every queued job
         while not self._stop.is_set():
             try:
-                self.reap(everything=first)
+                # also after a broken pool cancelled what it held (in-flight jobs are skipped)
+                everything, self._resend_all = first or self._resend_all, False
+                self.reap(everything=everything)
                 first = False
                 self._last_sweep_error = None
             except Exception as exc:  # database down: try again next round
+                self._resend_all = self._resend_all or everything
                 self._last_sweep_error = f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"
                 log.warning("job reaper: %s", self._last_sweep_error)
             self._wake.wait(self.settings.reaper_interval_s)
