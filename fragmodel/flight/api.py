@@ -927,14 +927,15 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         common["lanes"] = int(lanes)
         common["coefp"] = _lanes.pad_table(common["coef"])
     daemon = multiprocessing.current_process().daemon
-    if parallel is None:
-        # a daemonic process (e.g. a Celery prefork child) may not start children: threads
-        parallel = "processes" if (not daemon and pool_start_method(2) in ("running", "fork")) else "threads"
     if workers is None:
         # A daemonic process (e.g. a Celery prefork child) may not start children: stay in-process.
         workers = _available_cores() if (n >= _MIN_MEMBERS_FOR_PROCESSES and not daemon) else 1
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
+    if parallel is None:
+        # a daemonic process (e.g. a Celery prefork child) may not start children: threads
+        forkable = not daemon and pool_start_method(int(min(workers, max(1, n)))) in ("running", "fork")
+        parallel = "processes" if forkable else "threads"
     if workers > 1 and daemon and parallel == "processes":
         raise ValueError("workers > 1 with processes is not possible inside a daemonic process (e.g. a "
                          "Celery worker child); use workers=1 or parallel='threads'")
