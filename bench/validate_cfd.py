@@ -276,14 +276,22 @@ def cmd_body(args) -> None:
            "preset": args.preset, "cells": mesh_info(archive)["cells"], "mesh_s": mesh_s,
            "reference_area_m2": area, "reference_length_m": length, "settings": settings.to_dict(),
            "newtonian": newt.tolist(), "newtonian_cd": float(-newt[:3] @ d), "label": args.label}
+    retried = []
     try:
-        r = run_orientation(archive, args.alpha, args.beta, args.mach, area, length, settings, work / "run",
-                            raise_unsettled=False)
+        try:
+            r = run_orientation(archive, args.alpha, args.beta, args.mach, area, length, settings,
+                                work / "run", raise_unsettled=False)
+        except CFDFailure as first:  # the one retry with the safer settings, as the service does
+            retried.append({"reason": first.reason, "message": first.message, "steps": first.steps,
+                            "wall_s": first.wall_s})
+            r = run_orientation(archive, args.alpha, args.beta, args.mach, area, length, settings.safer(),
+                                work / "run2", raise_unsettled=False)
     except CFDFailure as exc:
         row.update({"failed": exc.reason, "message": exc.message, "steps": exc.steps, "wall_s": exc.wall_s,
-                    "log_tail": exc.log_tail[-1500:]})
+                    "log_tail": exc.log_tail[-1500:], "retried": retried})
         _append(Path(args.results), row)
         return
+    row["retried"] = retried
     c = r.coefficients
     cd = float(-c[:3] @ d)
     side = c[:3] + cd * d

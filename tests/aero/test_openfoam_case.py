@@ -24,7 +24,7 @@ from fragmodel.aero.openfoam import (
     missing_programs,
     write_case,
 )
-from fragmodel.aero.openfoam.case import _patch_normals, read_boundary
+from fragmodel.aero.openfoam.case import _patch_normals, fv_schemes, read_boundary
 from fragmodel.frames import flight_direction
 
 DATA = Path(__file__).parent / "data"
@@ -160,8 +160,8 @@ def test_safer_settings_are_more_dissipative_and_slower():
     s = SolverSettings(reconstruction="vanLeer", max_courant=0.3, startup_flow_times=3.0, wake_at_rest=False)
     t = s.safer()
     assert t.max_courant == pytest.approx(0.15)
-    assert t.startup_flow_times >= 2 * s.startup_flow_times
-    assert t.reconstruction == "Minmod" and t.wake_at_rest and t.max_steps == 2 * s.max_steps
+    assert t.reconstruction == "upwind" and t.wake_at_rest and t.max_steps == 2 * s.max_steps
+    assert "reconstruct(rho) upwind;" in fv_schemes(t, first_order=False)
     assert SolverSettings.from_dict(t.to_dict()) == t
 
 

@@ -168,12 +168,13 @@ class SolverSettings:
             raise ValueError(f"SolverSettings.max_steps must be an integer >= 10, got {self.max_steps!r}")
 
     def safer(self) -> SolverSettings:
-        """The settings of the one retry after a failure: half the Courant number, twice the
-        first-order start-up, Minmod (the most dissipative limiter) instead of a sharper one, the
-        wake started at rest, and twice the step budget (the smaller steps need more of them)."""
-        return replace(self, max_courant=0.5 * self.max_courant,
-                       startup_flow_times=max(2.0 * self.startup_flow_times, 5.0),
-                       reconstruction="upwind" if self.reconstruction == "upwind" else "Minmod",
+        """The settings of the one retry after a failure: half the Courant number, first-order
+        (upwind) reconstruction throughout, the wake started at rest, and twice the step budget
+        (the smaller steps need more of them). First order because on the coarse tetrahedral
+        meshes a run that diverged with vanLeer also diverged with Minmod at half the Courant
+        number (a 3 cm cube at Mach 3, alpha 30, beta 10); upwind runs did not fail. The result
+        is then more dissipative (``settings`` of the result records it)."""
+        return replace(self, max_courant=0.5 * self.max_courant, reconstruction="upwind",
                        wake_at_rest=True, max_steps=2 * self.max_steps)
 
     def to_dict(self) -> dict:
