@@ -170,10 +170,11 @@ class SolverSettings:
     def safer(self) -> SolverSettings:
         """The settings of the one retry after a failure: half the Courant number, first-order
         (upwind) reconstruction throughout, the wake started at rest, and twice the step budget
-        (the smaller steps need more of them). First order because on the coarse tetrahedral
-        meshes a run that diverged with vanLeer also diverged with Minmod at half the Courant
-        number (a 3 cm cube at Mach 3, alpha 30, beta 10); upwind runs did not fail. The result
-        is then more dissipative (``settings`` of the result records it)."""
+        (the smaller steps need more of them). First order because a Minmod retry at half the
+        Courant number still diverged in its second-order phase (coarse 3 cm cube, Mach 3,
+        alpha 30, beta 10; the first attempt had diverged during its upwind start-up at Co 0.3):
+        the retry trades accuracy (more dissipation, recorded in the result's ``settings``) for
+        the best chance to finish. Not yet shown to be enough on that case."""
         return replace(self, max_courant=0.5 * self.max_courant, reconstruction="upwind",
                        wake_at_rest=True, max_steps=2 * self.max_steps)
 
