@@ -109,6 +109,11 @@ class SolverSettings:
     and both windows lie after the start-up. The result is ``m2``. The run stops unsettled
     after ``max_steps`` steps, ``max_wall_s`` seconds or ``max_flow_times`` flow-through times.
 
+    Defaults (5 L_r/U windows, 0.5 %, at least 30 L_r/U) are what the Mach 1.7 cylinder needed:
+    its drag rose slowly from 1.31 at 10 D/U to 1.52 at 42 D/U as the wake developed, and a
+    2 D/U window with 1 % passed at 8-10 D/U (docs/validation.md). Cheaper criteria (the tests'
+    tiny run) risk stopping in such a transient.
+
     ``write_fields``: stop the solver with SIGUSR1 (``stopAtWriteNowSignal``) so that it writes
     the final fields for inspection (validation); otherwise it is stopped without writing.
     """
@@ -129,9 +134,9 @@ class SolverSettings:
     startup_flow_times: float = 3.0
     max_courant: float = 0.3
     wake_at_rest: bool = True
-    settle_window_flow_times: float = 3.0
-    settle_rel_tol: float = 0.01
-    min_flow_times: float = 10.0
+    settle_window_flow_times: float = 5.0
+    settle_rel_tol: float = 0.005
+    min_flow_times: float = 30.0
     max_flow_times: float = 200.0
     max_steps: int = 20000
     max_wall_s: float = 3600.0
