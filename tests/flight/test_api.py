@@ -215,15 +215,17 @@ def test_process_pool_is_reused_and_replaced_when_broken(fragment_body):
     cfg = FlightConfig(stops=STOP)
     ref = fly_batch(fragment_body, linear_field(), y, cfg, workers=1)
     api.shutdown_pool()
-    first = fly_batch(fragment_body, linear_field(), y, cfg, workers=2)
+    # explicitly the process pool: with parallel=None a caller that already runs threads (any
+    # test process after the service tests) flies on threads instead of spawning a pool
+    first = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
     pool = api._POOL["pool"]
-    second = fly_batch(fragment_body, linear_field(), y, cfg, workers=2)
+    second = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
     assert api._POOL["pool"] is pool, "the second parallel call reuses the pool"
     for res in (first, second):
         np.testing.assert_array_equal(res.position_m, ref.position_m)
     victim = next(iter(pool._processes))
     os.kill(victim, signal.SIGKILL)
-    third = fly_batch(fragment_body, linear_field(), y, cfg, workers=2)
+    third = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
     np.testing.assert_array_equal(third.position_m, ref.position_m)
     assert api._POOL["pool"] is not pool, "a broken pool is replaced"
     api.shutdown_pool()

@@ -236,6 +236,9 @@ def test_database_unreachable_for_seconds_workers_back_off_and_resume(pg_server,
         assert member_indices(fleet.direct_url, eid) == list(range(300)), "every member exactly once"
         log = fleet.workers[0].log()
         assert "database unavailable" in log or "OperationalError" in log, "the worker saw the outage"
+        # every try is retried, however long the outage: Celery's default of 3 retries used to
+        # end in "raised unexpected" (the message acknowledged, the job left to the reaper)
+        assert "raised unexpected" not in log, log[-3000:]
     finally:
         fleet.close()
         proxy.stop()
