@@ -26,7 +26,7 @@ from fragmodel.frames import flight_direction
 from fragmodel.geometry.shapes import cube
 
 L = 0.03
-TINY_MESH = MeshSettings(wall_spacing_lengths=0.25, farfield_spacing_lengths=1.2)
+TINY_MESH = MeshSettings(wall_spacing_lengths=0.25, farfield_spacing_lengths=1.2, surface="subdivide")
 TINY_RUN = SolverSettings(startup_flow_times=2.0, settle_window_flow_times=2.0, min_flow_times=6.0,
                           settle_rel_tol=0.01, max_steps=4000, max_wall_s=100.0, poll_s=0.5)
 
