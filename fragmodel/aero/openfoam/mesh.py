@@ -71,13 +71,18 @@ class MeshSettings:
 
     Presets (:meth:`preset`; L_r = 3 cm gives the report's Table 4-1 cube for "fine"):
 
-    ========  ========  ==========  ==========  ======  ============  ==============
-    preset    radius    wall        far field   layers  first layer   cells (cube)
-    ========  ========  ==========  ==========  ======  ============  ==============
-    coarse    4.5       1/5         1           0       -             ~8k (tests)
-    medium    4.5       1/20        1/4         5       1/300         ~0.2M
-    fine      4.5       1/60        1/15        20      1/300         several M
-    ========  ========  ==========  ==========  ======  ============  ==============
+    ========  ========  ==========  ==========  ======  ============  =============================
+    preset    radius    wall        far field   layers  first layer   cells (measured)
+    ========  ========  ==========  ==========  ======  ============  =============================
+    coarse    4.5       1/5         1           0       -             10.7k sphere, 12-14k cube,
+                                                                      13.1k example fragment
+    medium    4.5       1/20        1/4         5       1/300         509k example fragment
+    fine      4.5       1/60        1/15        20      1/300         not meshed here (millions)
+    ========  ========  ==========  ==========  ======  ============  =============================
+
+    Prism layers are extruded along the surface normals; on concave or sharp-edged bodies
+    neighbouring layers can collide, which gmsh reports as "Could not recover boundary mesh"
+    (seen once on the example fragment with the earlier subdivided surface).
     """
 
     farfield_radius_lengths: float = 4.5
