@@ -79,10 +79,13 @@ def run_batch(ctx: JobContext) -> list[int]:
                 ctx.blobs.put_arrays(session=session, arrays={k: np.asarray(v) for k, v in h.items()})
                 for h in results.histories
             ]
-        ensemble = session.scalar(select(Ensemble).where(Ensemble.id == ctx.ensemble_id).with_for_update())
-        if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
-        values = _member_rows(ensemble.id, results, shas)
+        # The members go in BEFORE the ensemble row is locked: the unique key and ON CONFLICT need
+        # no lock, and the foreign key takes only a KEY SHARE lock on the ensemble row, so batches
+        # of one ensemble insert side by side; they serialise only for the counter, the summary
+        # and the fenced finish below (FOR NO KEY UPDATE does not conflict with KEY SHARE). Before,
+        # the whole insert ran under FOR UPDATE: one ensemble landed at most ~1,700 members/s
+        # however many workers flew it (docs/benchmarks.md, the fleet).
+        values = _member_rows(ctx.ensemble_id, results, shas)
         insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
         # One statement shape for every batch (executemany; SQLAlchemy's insertmanyvalues sends
         # multi-row INSERTs of INSERT_ROWS rows and caches the compiled form: compiling a fresh
@@ -95,6 +98,11 @@ def run_batch(ctx: JobContext) -> list[int]:
         inserted = []
         for k in range(0, len(values), INSERT_ROWS):
             inserted += session.execute(stmt, values[k : k + INSERT_ROWS]).all()
+        ensemble = session.scalar(
+            select(Ensemble).where(Ensemble.id == ctx.ensemble_id).with_for_update(key_share=True)
+        )
+        if ensemble is None:
+            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
         ctx.finish(session)
         ensemble.n_done = ensemble.n_done + len(inserted)
         ensemble.compute_time_s = (ensemble.compute_time_s or 0.0) + wall
