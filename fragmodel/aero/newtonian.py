@@ -98,6 +98,16 @@ class NewtonianOptions:
     rate_damping: bool = False
 
     def __post_init__(self) -> None:
+        numeric = ("gamma", "base_pressure_k", "zbuffer_oversample", "zbuffer_max_pixels", "temperature_k",
+                   "pressure_pa",
+                   "gas_constant_j_kg_k", "prandtl", "sutherland_c1", "sutherland_c2_k")
+        for name in numeric + (("base_pressure_coefficient",) if self.base_pressure_coefficient is not None
+                               else ()):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+            if not math.isfinite(float(value)):
+                raise ValueError(f"{name} must be finite, got {value!r}")
         if self.occlusion not in ("auto", "always", "never"):
             raise ValueError(f"occlusion must be 'auto', 'always' or 'never', got {self.occlusion!r}")
         if self.boundary_layer not in ("turbulent", "laminar"):

@@ -77,16 +77,8 @@ def test_build_table_in_chunks_matches_the_direct_build(client, box_fragment, se
         ({"method": "newtonian", "mach": [3.0], "step_deg": 7.0}, "step_deg"),
         ({"method": "newtonian", "mach": [-2.0]}, "mach"),
         ({"method": "newtonian", "mach": [3.0], "options": {"gamma": 9}}, "gamma"),
-        pytest.param(
-            {"method": "newtonian", "mach": [3.0], "options": {"gamma": "heavy"}},
-            "gamma",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="found by giving this case a needle (it had ''): the message is Python's "
-                "\"'<' not supported between instances of 'float' and 'str'\" and does not name gamma "
-                "(NewtonianOptions.__post_init__ compares before checking the type); issue 9 report",
-            ),
-        ),
+        # the message names the option (it was Python's "'<' not supported between ... 'str'")
+        ({"method": "newtonian", "mach": [3.0], "options": {"gamma": "heavy"}}, "gamma must be a number"),
         ({"method": "newtonian", "mach": [3.0], "options": {"no_such_option": 1}}, "no_such_option"),
         # a grid whose planning alone would exhaust the server's memory (it was OOM-killed)
         ({"method": "newtonian", "mach": [3.0], "step_deg": 0.01}, "step_deg"),
