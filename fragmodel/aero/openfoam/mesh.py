@@ -235,13 +235,30 @@ def _subdivide(body_mesh, h: float):
     return trimesh.Trimesh(v, f, process=True)
 
 
+def _gmsh_initialize(gmsh) -> None:
+    """``gmsh.initialize`` without its side effect on the whole process: it resets SIGPIPE to
+    the default action (terminate), so any later write to a closed pipe or socket killed the
+    process instead of raising BrokenPipeError -- seen as pytest dying (exit 141) when a test
+    killed a process-pool child after the mesh tests, and a worker would die the same way on a
+    dropped connection. Python ignores SIGPIPE; put that back, process-wide and from any thread
+    (``signal.signal`` only works in the main thread, libc's ``signal`` anywhere)."""
+    import ctypes
+    import signal
+
+    gmsh.initialize(readConfigFiles=False, interruptible=False)  # no SIGINT handler: works in any thread
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.signal.restype = ctypes.c_void_p
+    libc.signal.argtypes = (ctypes.c_int, ctypes.c_void_p)
+    libc.signal(int(signal.SIGPIPE), ctypes.c_void_p(1))  # SIG_IGN
+
+
 def _remesh(body_mesh, h: float, angle_deg: float):
     """gmsh: classify the faceted surface into patches at sharp edges (> angle), reparametrize
     them, and mesh them again with triangles of size h (0.5 h to h). Returns a trimesh."""
     import gmsh
     import trimesh
 
-    gmsh.initialize(readConfigFiles=False)
+    _gmsh_initialize(gmsh)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.NumThreads", 1)
@@ -348,7 +365,7 @@ def mesh_fragment(body_mesh, reference_length_m: float, settings: MeshSettings, 
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     msh = workdir / "fluid.msh"
-    gmsh.initialize(readConfigFiles=False)
+    _gmsh_initialize(gmsh)
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.NumThreads", 1)
