@@ -151,6 +151,17 @@ def install(app: FastAPI) -> None:
     async def _blob_missing(_request: Request, exc: BlobNotFound):
         return blob_missing_response(exc)
 
+    from starlette.requests import ClientDisconnect
+
+    @app.exception_handler(ClientDisconnect)
+    async def _client_gone(request: Request, _exc: ClientDisconnect):
+        # the client hung up while its body streamed in (an interrupted upload): nothing was
+        # stored, and it is not a server fault -- no traceback in the log (it used to be one)
+        log.info("client disconnected during %s %s", request.method, request.url.path)
+        return error_response(
+            400, "client_disconnected", "the client disconnected before its request body arrived"
+        )
+
     @app.exception_handler(Exception)
     async def _internal(_request: Request, exc: Exception):
         log.exception("internal error")

@@ -259,3 +259,45 @@ def test_autoincrement_migration_keeps_rows_and_constraints_up_down_up(tmp_path)
     assert "AUTOINCREMENT" not in schema()["fragments"]
     command.upgrade(cfg, "head")
     assert "AUTOINCREMENT" in schema()["fragments"]
+
+
+def test_a_client_that_hangs_up_mid_upload_is_not_a_server_error(sqlite_settings, caplog):
+    """An interrupted upload (the client disconnects while the multipart body streams in) used to
+    escape the app as ClientDisconnect: a traceback in the server log ("Exception in ASGI
+    application"), seen when `fragcat submit` was killed mid-upload. Now it is a 400 nobody reads,
+    logged in one line, and nothing is stored."""
+    import asyncio
+
+    from services.api.app import create_app
+    from services.catalog.auth.service import create_key
+    from services.catalog.db import session_scope
+    from services.catalog.fragments.models import Fragment
+    from tests.services.meshes import box_stl
+
+    url = sqlite_settings.database_url_value
+    with session_scope(url) as session:
+        key = create_key(session=session, name="gone")
+    app = create_app(sqlite_settings, start_runner=False)
+    b = b"fragcatboundary"
+    body = (
+        b"--" + b + b'\r\nContent-Disposition: form-data; name="length_unit"\r\n\r\nm\r\n'
+        b"--" + b + b'\r\nContent-Disposition: form-data; name="mesh"; filename="gone.stl"\r\n'
+        b"Content-Type: model/stl\r\n\r\n" + box_stl((0.02, 0.015, 0.01))
+    )
+    chunks = [body[: len(body) // 2]]
+    seen: dict = {}
+
+    async def receive():
+        if not chunks:
+            return {"type": "http.disconnect"}
+        return {"type": "http.request", "body": chunks.pop(0), "more_body": True}
+
+    async def send(message):
+        if message["type"] == "http.response.start":
+            seen["status"] = message["status"]
+
+    headers = [(b"content-type", b"multipart/form-data; boundary=" + b), (b"x-api-key", key.encode())]
+    asyncio.run(app(asgi_post_scope("/fragments", headers), receive, send))  # raised before the fix
+    assert seen == {"status": 400}, seen
+    with session_scope(url) as session:
+        assert session.query(Fragment).count() == 0, "nothing half-written"

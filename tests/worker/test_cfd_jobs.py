@@ -19,7 +19,9 @@ pytestmark = pytest.mark.slow
 
 L = 0.03
 TINY = {
-    "mesh": {"wall_spacing_lengths": 0.25, "farfield_spacing_lengths": 1.2},
+    # the input triangulation subdivided: on the gmsh-remeshed cube the vanLeer start diverges (~470
+    # steps) and only the safer retry finishes (docs/validation.md)
+    "mesh": {"wall_spacing_lengths": 0.25, "farfield_spacing_lengths": 1.2, "surface": "subdivide"},
     "solver": {
         "startup_flow_times": 2.0,
         "settle_window_flow_times": 2.0,
