@@ -53,7 +53,7 @@ from fragmodel.aero.openfoam import (  # noqa: E402
 )
 from fragmodel.aero.openfoam.mesh import pack_polymesh, polymesh_counts  # noqa: E402
 from fragmodel.aero.openfoam.programs import run_program  # noqa: E402
-from fragmodel.frames import flight_direction  # noqa: E402
+from fragmodel.frames import fibonacci_directions, flight_direction  # noqa: E402
 
 CYLINDER_D_M = 0.006
 LITERATURE_CD = 1.3962
@@ -302,13 +302,6 @@ def cmd_body(args) -> None:
     shutil.rmtree(work / "run" / "case" / "constant", ignore_errors=True)
 
 
-def fibonacci_directions(k: int) -> np.ndarray:
-    """k nearly uniform unit directions (Fibonacci lattice)."""
-    i = np.arange(k) + 0.5
-    z = 1 - 2 * i / k
-    phi = np.pi * (1 + 5**0.5) * i
-    r = np.sqrt(1 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
 def cmd_fragment_set(args) -> None:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "fibonacci_directions",
     "skew",
     "rotation_matrix_ypr",
     "ypr_from_rotation_matrix",
@@ -269,6 +270,23 @@ def matrix_to_quat(c) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- sampling
+
+def fibonacci_directions(k: int) -> np.ndarray:
+    """``k`` unit vectors spread nearly evenly over the sphere (the Fibonacci lattice), ``(k, 3)``.
+
+    Point i sits at height ``z = 1 - 2 (i + 1/2) / k`` and longitude ``pi (1 + sqrt 5) (i + 1/2)``
+    (golden-angle steps): equal-area bands, no clustering at the poles. Used to place K
+    flow-solver directions over the sphere of flight directions.
+    """
+    k = int(k)
+    if k < 1:
+        raise ValueError(f"k must be a positive integer, got {k}")
+    i = np.arange(k) + 0.5
+    z = 1.0 - 2.0 * i / k
+    phi = np.pi * (1.0 + 5.0**0.5) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
 
 def random_quaternions(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     """Uniformly distributed rotations (Haar measure on SO(3)) as unit quaternions.

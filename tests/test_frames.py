@@ -240,3 +240,18 @@ def test_skew_is_cross_product():
     assert np.allclose(frames.skew(w) @ v, np.cross(w, v))
     p, q, r = w
     assert np.allclose(frames.skew(w), [[0, -r, q], [r, 0, -p], [-q, p, 0]]), "eq. 3.17"
+
+
+def test_fibonacci_directions_are_unit_and_spread_evenly():
+    from fragmodel.frames import fibonacci_directions
+
+    d = fibonacci_directions(400)
+    assert d.shape == (400, 3)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=1e-15)
+    # equal-area bands: z is uniform in (-1, 1) by construction, so every z-band of width 0.2
+    # holds 1/10 of the points, and the lattice's centroid is at the centre to O(1/k)
+    counts = np.histogram(d[:, 2], bins=10, range=(-1, 1))[0]
+    assert set(counts) == {40}, counts
+    assert np.linalg.norm(d.mean(axis=0)) < 5.0 / 400
+    with pytest.raises(ValueError, match="positive"):
+        fibonacci_directions(0)

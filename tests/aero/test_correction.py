@@ -16,18 +16,14 @@ from fragmodel.aero.correction import (
 )
 from fragmodel.aero.newtonian import compute_coefficients
 from fragmodel.aero.table import CoefficientTable
+from fragmodel.frames import fibonacci_directions
 from fragmodel.geometry.shapes import box, synthetic_fragment
 from tests.aero.helpers import centred
 
 MACH = 3.0
 
 
-def fibonacci(n: int) -> np.ndarray:
-    k = np.arange(n) + 0.5
-    z = 1 - 2 * k / n
-    phi = np.pi * (1 + 5**0.5) * k
-    r = np.sqrt(1 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+fibonacci = fibonacci_directions
 
 
 @pytest.fixture(scope="module")

@@ -69,15 +69,6 @@ def register_if_available() -> bool:
     return True
 
 
-def _spread_directions(k: int) -> np.ndarray:
-    """K unit vectors spread evenly over the sphere (the Fibonacci lattice), (k, 3)."""
-    i = np.arange(k) + 0.5
-    z = 1.0 - 2.0 * i / k
-    phi = math.pi * (1.0 + 5.0**0.5) * i
-    r = np.sqrt(1.0 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
 def choose_directions(plan, spec) -> list[int]:
     """Indices into ``plan.directions()`` of the orientations to run: all (``spec`` None), K
     spread over the sphere (``spec`` an int), or the nodes nearest given ``[alpha, beta]`` pairs
@@ -96,7 +87,9 @@ def choose_directions(plan, spec) -> list[int]:
             raise Invalid(
                 f"options.directions={spec}: must be 1..{len(d)} (the grid's computed nodes)", field="options"
             )
-        targets = _spread_directions(spec)
+        from fragmodel.frames import fibonacci_directions
+
+        targets = fibonacci_directions(spec)
     else:
         try:
             ab = np.asarray(spec, dtype=float)

@@ -38,6 +38,18 @@ def _prepared_body(
     return get_provider(plan_method).prepare(science.body_mesh())
 
 
+def _enqueue_assemble(session, db: AeroDatabase) -> list[int]:
+    """Fan-in: the job that completes the database's count enqueues its one assembly job."""
+    job_id, created = jobs.enqueue(
+        session=session,
+        kind="aero_assemble",
+        input_hash=input_hash("aero/assemble", {"database": db.input_hash}),
+        payload={},
+        aero_database_id=db.id,
+    )
+    return [job_id] if created else []
+
+
 def run_chunk(ctx: JobContext) -> list[int]:
     from fragmodel.aero.build import TablePlan, compute_chunk
 
@@ -85,15 +97,7 @@ def run_chunk(ctx: JobContext) -> list[int]:
         session.flush()
         done = db.chunks_done
         if done == db.chunks_total:
-            job_id, created = jobs.enqueue(
-                session=session,
-                kind="aero_assemble",
-                input_hash=input_hash("aero/assemble", {"database": db.input_hash}),
-                payload={},
-                aero_database_id=db.id,
-            )
-            if created:
-                follow.append(job_id)
+            follow += _enqueue_assemble(session, db)
     return follow
 
 
@@ -290,15 +294,7 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
         db.chunks_done = db.chunks_done + 1
         session.flush()
         if db.chunks_done == db.chunks_total:
-            job_id, created = jobs.enqueue(
-                session=session,
-                kind="aero_assemble",
-                input_hash=input_hash("aero/assemble", {"database": db.input_hash}),
-                payload={},
-                aero_database_id=db.id,
-            )
-            if created:
-                follow.append(job_id)
+            follow += _enqueue_assemble(session, db)
     return follow
 
 
