@@ -6,6 +6,10 @@
     fragcat db downgrade --revision REV   revert migrations
     fragcat apikey create --name NAME     create an API key and print it once
     fragcat apikey list | revoke --name NAME
+    fragcat worker [--queues Q,...] [--concurrency N]   a Celery worker (services/api/ops_cli.py)
+    fragcat beat                          the periodic job reaper for a Celery fleet
+    fragcat jobs list | requeue ID... | cancel ID...    operate on jobs
+    fragcat submit | status | fetch MANIFEST.csv, fragcat query   batch campaigns (batch.py, query.py)
 
 Settings come from ``FRAGCAT_*`` environment variables (see docs/service.md). Exit status 2 with
 one line on stderr for bad input or configuration, no traceback.
