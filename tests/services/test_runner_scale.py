@@ -13,7 +13,6 @@ import subprocess
 import sys
 import time
 import urllib.request
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -104,43 +103,58 @@ def test_a_campaign_of_1100_jobs_on_the_process_pool_finishes(iso):  # noqa: F81
     assert left == 0
 
 
+_STALLED_POOL = """
+import json, multiprocessing, os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+
+from services.catalog.jobs.runner import LocalJobRunner, _run_in_child, _worker_init
+from services.catalog.settings import Settings
+
+settings = Settings(database_url=sys.argv[1], blob_dir=sys.argv[2], job_executor="process", job_workers=1)
+ids = [int(x) for x in sys.argv[3].split(",")]
+runner = LocalJobRunner(settings)
+runner.start()
+runner._executor.shutdown(wait=True)
+# the CPython 3.11 behaviour (gh-115634): a process that exits after its quota is not replaced
+runner._executor = ProcessPoolExecutor(
+    max_workers=1, mp_context=multiprocessing.get_context("spawn"), max_tasks_per_child=1,
+    initializer=_worker_init, initargs=(os.getpid(), settings),
+)
+runner._executor.submit(_run_in_child, ids[0]).result(timeout=120)
+t0 = time.monotonic()
+while any(p.is_alive() for p in list(runner._executor._processes.values())):
+    assert time.monotonic() - t0 < 30, "the quota-exited process did not exit"
+    time.sleep(0.1)
+# gh-115634 itself: the exited worker is still counted idle, so submit() spawns no replacement;
+# counting it here makes the stall certain (without it, the race sometimes spawned one)
+runner._executor._idle_worker_semaphore.release()
+runner.publish(ids[1:])  # queued behind a pool with no live process
+assert not any(p.is_alive() for p in list(runner._executor._processes.values())), "a process was spawned"
+print(json.dumps(runner.health()), flush=True)
+os._exit(0)  # such a pool never finishes: interpreter exit would join its manager thread forever
+"""
+
+
 def test_a_pool_with_work_but_no_live_process_is_unhealthy(iso):  # noqa: F811
     """The state the old pool ended in: its processes exited (after their task quota) and none
-    replaced them. /health must say so (the runner's health is what /health reports, 503)."""
-    import multiprocessing
+    replaced them. /health must say so (the runner's health is what /health reports, 503).
 
-    from services.catalog.jobs.runner import _run_in_child, _worker_init
+    Reproduced in a child process: a pool in that state can never be shut down (its work items
+    are 'running' with no process to run them), and joining its manager thread at exit hung the
+    whole test session once after the last test had passed."""
+    import json
 
     settings = iso.model_copy(update={"job_executor": "process", "job_workers": 1})
-    eid, ids = _campaign(settings, n=30, batch=10, seed=32)
-    runner = LocalJobRunner(settings)
-    runner.start()
-    try:
-        runner._executor.shutdown(wait=True)
-        # inject the CPython 3.11 behaviour: a process that exits after 1 task is not replaced
-        runner._executor = ProcessPoolExecutor(
-            max_workers=1,
-            mp_context=multiprocessing.get_context("spawn"),
-            max_tasks_per_child=1,
-            initializer=_worker_init,
-            initargs=(os.getpid(), settings),
-        )
-        assert runner._executor.submit(_run_in_child, ids[0]).result(timeout=120) is not None
-
-        def stalled():
-            procs = list(runner._executor._processes.values())
-            return not any(p.is_alive() for p in procs)
-
-        t0 = time.monotonic()
-        while not stalled():
-            assert time.monotonic() - t0 < 30, "the quota-exited process did not exit"
-            time.sleep(0.1)
-        runner.publish(ids[1:])  # queued behind a pool with no live process
-        health = runner.health()
-        assert not health["ok"], health
-        assert any("no live pool process" in r for r in health["reasons"]), health
-    finally:
-        runner.shutdown(wait=False)
+    _eid, ids = _campaign(settings, n=30, batch=10, seed=32)
+    out = subprocess.run(
+        [sys.executable, "-c", _STALLED_POOL, settings.database_url_value, settings.blob_location,
+         ",".join(map(str, ids))],
+        cwd=str(REPO), capture_output=True, text=True, timeout=240,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    health = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not health["ok"], health
+    assert any("no live pool process" in r for r in health["reasons"]), health
 
 
 # ------------------------------------------------------------------------------ embedded restarts
