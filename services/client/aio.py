@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import random
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -25,8 +24,8 @@ import httpx
 from services.api.aero.schemas import AeroDatabasePublic
 from services.api.ensembles.schemas import CataloguePublic, EnsembleCreate, EnsemblePublic, MembersPublic
 from services.api.fragments.schemas import FragmentCreate, FragmentPublic, FragmentsPublic
-from services.client.client import RETRY_EXCEPTIONS, RETRY_STATUSES, _drop_none
-from services.client.errors import ApiError, JobFailed, WaitTimeout
+from services.client.client import RETRY_EXCEPTIONS, _drop_none, _rewind, checked, retry_delay
+from services.client.errors import JobFailed, WaitTimeout
 
 log = logging.getLogger("fragcat.client")
 
@@ -68,15 +67,6 @@ class AsyncCatalogueClient:
     async def __aexit__(self, *exc) -> None:
         await self.aclose()
 
-    def _backoff(self, attempt: int, response: httpx.Response | None) -> float:
-        delay = random.uniform(0.0, min(self.backoff_max_s, self.backoff_s * 2**attempt))
-        if response is not None:
-            try:
-                delay = max(delay, min(self.backoff_max_s, float(response.headers.get("Retry-After", 0))))
-            except ValueError:
-                pass
-        return delay
-
     async def request(
         self, method: str, path: str, *, idempotent: bool | None = None, **kw
     ) -> httpx.Response:
@@ -87,21 +77,14 @@ class AsyncCatalogueClient:
             try:
                 response = await self._http.request(method, path, **kw)
             except RETRY_EXCEPTIONS as exc:
-                if not repeatable or attempt >= self.retries:
+                delay = retry_delay(self, method, path, attempt, repeatable, exc=exc)
+                if delay is None:
                     raise
-                delay = self._backoff(attempt, None)
-                log.warning(
-                    "%s %s: %s; retry %d in %.2f s", method, path, type(exc).__name__, attempt + 1, delay
-                )
             else:
-                retry = response.status_code in RETRY_STATUSES or (
-                    response.status_code == 409 and "Retry-After" in response.headers
-                )
-                if not (retry and repeatable and attempt < self.retries):
-                    if response.status_code >= 400:
-                        raise ApiError.from_response(response)
-                    return response
-                delay = self._backoff(attempt, response)
+                delay = retry_delay(self, method, path, attempt, repeatable, response=response)
+                if delay is None:
+                    return checked(response)
+            _rewind(kw)
             await asyncio.sleep(delay)
             attempt += 1
 

@@ -122,15 +122,6 @@ class CatalogueClient:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _backoff(self, attempt: int, response: httpx.Response | None) -> float:
-        delay = random.uniform(0.0, min(self.backoff_max_s, self.backoff_s * 2**attempt))
-        if response is not None:
-            try:
-                delay = max(delay, min(self.backoff_max_s, float(response.headers.get("Retry-After", 0))))
-            except ValueError:
-                pass
-        return delay
-
     def request(self, method: str, path: str, *, idempotent: bool | None = None, **kw) -> httpx.Response:
         """Send a request; raise :class:`ApiError` (with the API's body) on an error status.
 
@@ -144,24 +135,13 @@ class CatalogueClient:
             try:
                 response = self._http.request(method, path, **kw)
             except RETRY_EXCEPTIONS as exc:
-                if not repeatable or attempt >= self.retries:
+                delay = retry_delay(self, method, path, attempt, repeatable, exc=exc)
+                if delay is None:
                     raise
-                delay = self._backoff(attempt, None)
-                log.warning(
-                    "%s %s: %s; retry %d in %.2f s", method, path, type(exc).__name__, attempt + 1, delay
-                )
             else:
-                retry = response.status_code in RETRY_STATUSES or (
-                    response.status_code == 409 and "Retry-After" in response.headers
-                )
-                if not (retry and repeatable and attempt < self.retries):
-                    if response.status_code >= 400:
-                        raise ApiError.from_response(response)
-                    return response
-                delay = self._backoff(attempt, response)
-                log.warning(
-                    "%s %s: %d; retry %d in %.2f s", method, path, response.status_code, attempt + 1, delay
-                )
+                delay = retry_delay(self, method, path, attempt, repeatable, response=response)
+                if delay is None:
+                    return checked(response)
             _rewind(kw)
             time.sleep(delay)
             attempt += 1
@@ -568,6 +548,40 @@ def _pages(fetch, page_size: int):
         offset += len(page.data)
         if not page.data or offset >= page.count:
             return
+
+
+def retry_delay(client, method: str, path: str, attempt: int, repeatable: bool, *,
+                response: httpx.Response | None = None, exc: BaseException | None = None) -> float | None:
+    """The wait before trying again, or None to stop: shared by the sync and async clients.
+
+    A connection error, a 502/503/504, or a 409 with ``Retry-After`` is retried while the request
+    is repeatable and ``client.retries`` allow, after ``backoff_s * 2**attempt`` (capped at
+    ``backoff_max_s``) with full jitter, or the server's ``Retry-After`` if longer.
+    """
+    if response is not None:
+        retry = response.status_code in RETRY_STATUSES or (
+            response.status_code == 409 and "Retry-After" in response.headers
+        )
+        if not retry:
+            return None
+    if not repeatable or attempt >= client.retries:
+        return None
+    delay = random.uniform(0.0, min(client.backoff_max_s, client.backoff_s * 2**attempt))
+    if response is not None:
+        try:
+            delay = max(delay, min(client.backoff_max_s, float(response.headers.get("Retry-After", 0))))
+        except ValueError:
+            pass
+    why = type(exc).__name__ if exc is not None else str(response.status_code)
+    log.warning("%s %s: %s; retry %d in %.2f s", method, path, why, attempt + 1, delay)
+    return delay
+
+
+def checked(response: httpx.Response) -> httpx.Response:
+    """``response``, or :class:`ApiError` (with the API's body) for an error status."""
+    if response.status_code >= 400:
+        raise ApiError.from_response(response)
+    return response
 
 
 def _rewind(kw: dict) -> None:
