@@ -1,0 +1,189 @@
+"""Creating, extending, reading, listing and deleting ensembles, and queueing their batches.
+
+Member ``i`` of an ensemble draws from ``SeedSequence(root_seed, spawn_key=(i,))``
+(:func:`fragmodel.ensemble.spec.member_rng`), so batches may run in any order on any worker and
+``extend`` (members N..N+K-1) leaves the first N untouched. One ``ensemble_batch`` job per
+``FRAGCAT_ENSEMBLE_BATCH_SIZE`` members.
+"""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from services.catalog.aero import service as aero
+from services.catalog.blobs.store import BlobStore
+from services.catalog.db import add_unless_hashed
+from services.catalog.ensembles.models import Ensemble
+from services.catalog.ensembles.spec import build_spec
+from services.catalog.errors import Conflict, Invalid, NotFound
+from services.catalog.fragments import service as fragments
+from services.catalog.hashing import input_hash
+from services.catalog.jobs import service as jobs
+
+
+def _enqueue_batches(*, session: Session, ensemble: Ensemble, start: int, stop: int, batch: int) -> list[int]:
+    ids = []
+    for s in range(start, stop, batch):
+        e = min(stop, s + batch)
+        job_id, created = jobs.enqueue(
+            session=session,
+            kind="ensemble_batch",
+            input_hash=input_hash("ensemble/batch", {"ensemble": ensemble.input_hash, "start": s, "stop": e}),
+            payload={"start": s, "stop": e},
+            ensemble_id=ensemble.id,
+        )
+        if created:
+            ids.append(job_id)
+    return ids
+
+
+def _check_n(n: int, max_members: int, field: str) -> None:
+    if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
+        raise Invalid(f"{field} must be a positive integer, got {n!r}", field=field)
+    if n > max_members:
+        raise Invalid(
+            f"{field}={n} is above this service's maximum of {max_members} members "
+            "(FRAGCAT_MAX_ENSEMBLE_MEMBERS)",
+            field=field,
+        )
+
+
+def create_ensemble(
+    *,
+    session: Session,
+    blobs: BlobStore,
+    fragment_id: int,
+    aero_database_id: int | None,
+    n: int,
+    seed: int,
+    stop: dict,
+    options: dict | None,
+    sampling: dict | None,
+    aero_model: dict | None,
+    label: str,
+    max_members: int,
+    batch_size: int,
+) -> tuple[Ensemble, bool, list[int]]:
+    """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``."""
+    _check_n(n, max_members, "n")
+    if aero_database_id is not None and aero_model is not None:
+        raise Invalid(
+            "give aero_database_id (a coefficient table) or aero (an analytic model), not both",
+            field="aero",
+        )
+    fragment = fragments.get_fragment(session=session, fragment_id=fragment_id)
+    table, aero_hash = None, None
+    if aero_database_id is not None:
+        db = aero.get_database(session=session, fragment_id=None, aero_database_id=aero_database_id)
+        if db.fragment_id != fragment.id:
+            raise Invalid(
+                f"aero database {db.id} belongs to fragment {db.fragment_id}, not {fragment.id}",
+                field="aero_database_id",
+            )
+        table = aero.load_table(blobs=blobs, row=db)  # Conflict (409) while not ready
+        aero_hash = db.input_hash
+    elif aero_model is None:
+        raise Invalid(
+            "give aero_database_id (a coefficient table) or an analytic aero model "
+            "({'kind': 'constant_drag', 'cd': ..., 'reference_area_m2': ...} or {'kind': 'none'})",
+            field="aero_database_id",
+        )
+    # The spec's canonical form needs only the mass properties: the stored mesh is not read and
+    # re-validated here (a repeat submission finds its row by the hash below, in milliseconds);
+    # the batch jobs fly the full fragment.
+    science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=False)
+    hashed = {"fragment": fragment.input_hash, "aero": aero_hash}
+    if table is not None:
+        from fragmodel.aero import table_for_fragment
+
+        table = table_for_fragment(table, science, warn=False)
+        moved_from = table.flags.get("moments_transferred_from_m")
+        if moved_from is not None:
+            # Flown with its moments moved to the centre of mass (issue 9): not the same computation
+            # as an ensemble stored before, which flew the file's moments as they were.
+            hashed["moments_transferred_from_m"] = moved_from
+    try:
+        spec = build_spec(
+            science_fragment=science,
+            table=table,
+            n=n,
+            seed=seed,
+            stop=stop,
+            options=options,
+            sampling=sampling,
+            aero_model=aero_model,
+            label=label,
+        )
+    except (ValueError, TypeError) as exc:  # TypeError: a field of the wrong type
+        raise Invalid(str(exc), field="spec") from None
+    spec_dict = spec.to_dict()
+    digest = input_hash("ensemble", {**hashed, "spec": spec_dict})
+    existing = session.scalar(select(Ensemble).where(Ensemble.input_hash == digest))
+    if existing is not None:
+        return existing, False, []
+    row = Ensemble(
+        fragment_id=fragment.id,
+        aero_database_id=aero_database_id,
+        spec=spec_dict,
+        root_seed=seed,
+        n_requested=n,
+        n_done=0,
+        status="queued",
+        input_hash=digest,
+        compute_time_s=0.0,
+    )
+    row, created = add_unless_hashed(session, row, Ensemble)
+    if not created:
+        return row, False, []
+    return row, True, _enqueue_batches(session=session, ensemble=row, start=0, stop=n, batch=batch_size)
+
+
+def extend_ensemble(
+    *, session: Session, ensemble: Ensemble, additional: int, max_members: int, batch_size: int
+) -> list[int]:
+    """Grow the ensemble by ``additional`` members (N..N+K-1, same root seed); returns job ids."""
+    if isinstance(additional, bool) or not isinstance(additional, int) or additional <= 0:
+        raise Invalid(f"additional must be a positive integer, got {additional!r}", field="additional")
+    # Lock the row: two concurrent extensions get consecutive, non-overlapping index ranges.
+    locked = session.scalar(select(Ensemble).where(Ensemble.id == ensemble.id).with_for_update())
+    session.refresh(locked)
+    if locked.status == "failed":
+        raise Conflict(f"ensemble {locked.id} failed ({locked.error}); create a new one")
+    start = locked.n_requested
+    _check_n(start + additional, max_members, "n_requested + additional")
+    locked.n_requested = start + additional
+    locked.status = "running"
+    locked.finished_at = None
+    session.flush()
+    return _enqueue_batches(
+        session=session, ensemble=locked, start=start, stop=start + additional, batch=batch_size
+    )
+
+
+def get_ensemble(*, session: Session, ensemble_id: int) -> Ensemble:
+    row = session.get(Ensemble, ensemble_id)
+    if row is None:
+        raise NotFound(f"ensemble {ensemble_id} not found")
+    return row
+
+
+def delete_ensemble(*, session: Session, ensemble: Ensemble) -> None:
+    """Delete an ensemble with its members and jobs (a batch still running finds it gone and
+    stops). Blobs (histories) stay: they are content-addressed and may be shared."""
+    session.scalar(select(Ensemble.id).where(Ensemble.id == ensemble.id).with_for_update())
+    session.delete(ensemble)
+    session.flush()
+
+
+def list_ensembles(
+    *, session: Session, fragment_id: int | None, status: str | None, offset: int, limit: int
+) -> tuple[list[Ensemble], int]:
+    cond = []
+    if fragment_id is not None:
+        cond.append(Ensemble.fragment_id == fragment_id)
+    if status is not None:
+        cond.append(Ensemble.status == status)
+    count = session.scalar(select(func.count()).select_from(Ensemble).where(*cond))
+    rows = session.scalars(select(Ensemble).where(*cond).order_by(Ensemble.id).offset(offset).limit(limit))
+    return list(rows), int(count or 0)

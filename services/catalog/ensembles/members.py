@@ -1,0 +1,253 @@
+"""Member queries of an ensemble: filters, sorting, one member, its history, the stored rows
+as a ``fragmodel.ensemble.results.MemberResults`` (exports), and the rows a batch inserts.
+
+A batch inserts its members with ``ON CONFLICT (ensemble_id, member_index) DO NOTHING``
+(:mod:`services.catalog.ensembles.handlers`), :data:`INSERT_ROWS` rows per statement.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from services.catalog.blobs.store import BlobStore
+from services.catalog.ensembles.models import Ensemble, TrajectoryMember
+from services.catalog.errors import Invalid, NotFound
+
+INSERT_ROWS = 500  # members per INSERT statement (~25 parameters each)
+MEMBER_FILTERS = ("stop_reason", "tumbling")
+#: Values of the member filter ``tumbling`` (``fragmodel.ensemble.tumbling`` classes; unclassified
+#: members, e.g. of an ensemble without histories, have an empty class).
+TUMBLING_FILTER = {"max": "max", "min": "min", "other": "other", "unclassified": ""}
+MEMBER_SORTABLE = (
+    "member_index",
+    "distance_m",
+    "time_s",
+    "final_speed_m_s",
+    "final_angular_speed_rad_s",
+    "final_drift_m",
+    "initial_angular_speed_rad_s",
+)
+
+
+def member_conditions(
+    *,
+    ensemble_id: int,
+    stop_reason: str | None = None,
+    tumbling: str | None = None,
+    distance_min_m: float | None = None,
+    distance_max_m: float | None = None,
+    index_min: int | None = None,
+    index_max: int | None = None,
+) -> list:
+    cond = [TrajectoryMember.ensemble_id == ensemble_id]
+    if stop_reason is not None:
+        cond.append(TrajectoryMember.stop_reason == stop_reason)
+    if tumbling is not None:
+        if tumbling not in TUMBLING_FILTER:
+            raise Invalid(
+                f"unknown tumbling class {tumbling!r}; use one of {', '.join(TUMBLING_FILTER)}",
+                field="tumbling",
+            )
+        cond.append(TrajectoryMember.tumbling == TUMBLING_FILTER[tumbling])
+    if distance_min_m is not None:
+        cond.append(TrajectoryMember.distance_m >= distance_min_m)
+    if distance_max_m is not None:
+        cond.append(TrajectoryMember.distance_m <= distance_max_m)
+    if index_min is not None:
+        cond.append(TrajectoryMember.member_index >= index_min)
+    if index_max is not None:
+        cond.append(TrajectoryMember.member_index <= index_max)
+    return cond
+
+
+def list_members(
+    *, session: Session, conditions: list, sort: str = "member_index", offset: int = 0, limit: int | None = 50
+) -> tuple[list[TrajectoryMember], int]:
+    key = sort.lstrip("-")
+    if key not in MEMBER_SORTABLE:
+        raise Invalid(
+            f"cannot sort members by {sort!r}; use one of {', '.join(MEMBER_SORTABLE)}", field="sort"
+        )
+    column = getattr(TrajectoryMember, key)
+    order = column.desc() if sort.startswith("-") else column.asc()
+    count = session.scalar(select(func.count()).select_from(TrajectoryMember).where(*conditions))
+    q = (
+        select(TrajectoryMember)
+        .where(*conditions)
+        .order_by(order, TrajectoryMember.member_index)
+        .offset(offset)
+    )
+    if limit is not None:
+        q = q.limit(limit)
+    return list(session.scalars(q)), int(count or 0)
+
+
+def get_member(*, session: Session, ensemble_id: int, member_index: int) -> TrajectoryMember:
+    row = session.scalar(
+        select(TrajectoryMember).where(
+            TrajectoryMember.ensemble_id == ensemble_id, TrajectoryMember.member_index == member_index
+        )
+    )
+    if row is None:
+        raise NotFound(
+            f"member {member_index} of ensemble {ensemble_id} not found (not computed yet, or beyond n)"
+        )
+    return row
+
+
+def stations_of(ensemble: Ensemble) -> list[float]:
+    return [float(x) for x in ensemble.spec.get("config", {}).get("drift_stations_m", [])]
+
+
+#: Where each vector column of ``fragmodel.ensemble.results.MEMBER_COLUMNS`` is stored in a
+#: member row: a JSON object and its key, or the row's own columns.
+_STORED_VECTORS = {
+    "initial_position_m": ("initial_state", "position_m"),
+    "initial_velocity_m_s": ("initial_state", "velocity_m_s"),
+    "initial_quaternion": ("initial_state", "quaternion"),
+    "initial_omega_body_rad_s": ("initial_state", "omega_body_rad_s"),
+    "final_position_m": ("final_x_m", "final_y_m", "final_z_m"),
+    "final_velocity_m_s": ("final_state", "velocity_m_s"),
+    "final_quaternion": ("final_state", "quaternion"),
+    "final_omega_body_rad_s": ("final_state", "omega_body_rad_s"),
+    "tumbling_alignment": (
+        "tumbling_alignment_max_axis",
+        "tumbling_alignment_mid_axis",
+        "tumbling_alignment_min_axis",
+    ),
+}
+_STORED_STATIONS = {
+    "station_drift_m": "drift_m",
+    "station_speed_m_s": "speed_m_s",
+    "station_angular_speed_rad_s": "angular_speed_rad_s",
+    "station_time_s": "time_s",
+}
+_INTEGER_COLUMNS = ("member_index", "steps", "mach_clamped_evaluations")
+_TEXT_COLUMNS = ("case", "stop_reason", "tumbling")
+
+
+def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]):
+    """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export).
+
+    Built column by column from the library's one list, ``MEMBER_COLUMNS``, so the export has
+    every column ``fragmodel study`` writes; a library column this catalogue does not store is a
+    RuntimeError here, not a silently shorter file.
+    """
+    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
+
+    n = len(rows)
+    k = len(stations_of(ensemble))
+
+    def column(name: str) -> np.ndarray:
+        if name == "case":
+            return np.array([ensemble.spec.get("label", "ensemble")] * n, dtype=object)
+        if name in VECTOR_COLUMNS:
+            where = _STORED_VECTORS[name]
+            if len(where) == 2:
+                values = [getattr(r, where[0])[where[1]] for r in rows]
+            else:
+                values = [[getattr(r, c) for c in where] for r in rows]
+            return np.array(values, dtype=float).reshape(n, VECTOR_COLUMNS[name])
+        if name in STATION_COLUMNS:
+            key = _STORED_STATIONS[name]
+            return np.array([r.stations.get(key, [math.nan] * k) for r in rows], dtype=float).reshape(n, k)
+        values = [getattr(r, name) for r in rows]
+        if name in _INTEGER_COLUMNS:
+            return np.array([0 if v is None else v for v in values], dtype=np.int64)
+        if name in _TEXT_COLUMNS:
+            return np.array(values, dtype=object)
+        return np.array(values, dtype=float)
+
+    cols = {}
+    for name in MEMBER_COLUMNS:
+        try:
+            cols[name] = column(name)
+        except (KeyError, AttributeError):
+            raise RuntimeError(
+                f"member column {name!r} of fragmodel.ensemble.results.MEMBER_COLUMNS is not stored "
+                "by the catalogue (TrajectoryMember and _member_rows need it)"
+            ) from None
+    return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
+
+
+def history(*, blobs: BlobStore, member: TrajectoryMember) -> dict:
+    if not member.history_sha256:
+        raise NotFound(
+            f"member {member.member_index} has no stored history (the ensemble was run with "
+            "options.history_every = 0)"
+        )
+    return blobs.get_arrays(member.history_sha256)
+
+
+def _clean(x):
+    """JSON-safe: NaN and infinities become None (PostgreSQL's JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> list[dict]:
+    """The ``trajectory_members`` rows of a ``MemberResults`` (every column of ``MEMBER_COLUMNS``
+    that is not the ensemble's own: ``case`` is its label)."""
+    c = results.columns
+    n = len(results)
+    align = np.asarray(c["tumbling_alignment"], dtype=float).reshape(n, 3)
+    out = []
+    for i in range(len(results)):
+        fp = np.asarray(c["final_position_m"][i], dtype=float)
+        out.append(
+            _clean(
+                {
+                    "ensemble_id": ensemble_id,
+                    "member_index": int(c["member_index"][i]),
+                    "scale": c["scale"][i],
+                    "initial_speed_m_s": c["initial_speed_m_s"][i],
+                    "initial_angular_speed_rad_s": c["initial_angular_speed_rad_s"][i],
+                    "stop_reason": str(c["stop_reason"][i]),
+                    "time_s": c["time_s"][i],
+                    "distance_m": c["distance_m"][i],
+                    "steps": int(c["steps"][i]),
+                    "mach_clamped_evaluations": int(c["mach_clamped_evaluations"][i]),
+                    "tumbling_alignment_max_axis": align[i, 0],
+                    "tumbling_alignment_mid_axis": align[i, 1],
+                    "tumbling_alignment_min_axis": align[i, 2],
+                    "final_speed_m_s": c["final_speed_m_s"][i],
+                    "final_horizontal_speed_m_s": c["final_horizontal_speed_m_s"][i],
+                    "final_angular_speed_rad_s": c["final_angular_speed_rad_s"][i],
+                    "final_drift_m": c["final_drift_m"][i],
+                    "tumbling": str(c["tumbling"][i] or ""),
+                    "final_x_m": fp[0],
+                    "final_y_m": fp[1],
+                    "final_z_m": fp[2],
+                    "initial_state": {
+                        "position_m": c["initial_position_m"][i].tolist(),
+                        "velocity_m_s": c["initial_velocity_m_s"][i].tolist(),
+                        "quaternion": c["initial_quaternion"][i].tolist(),
+                        "omega_body_rad_s": c["initial_omega_body_rad_s"][i].tolist(),
+                    },
+                    "final_state": {
+                        "velocity_m_s": c["final_velocity_m_s"][i].tolist(),
+                        "quaternion": c["final_quaternion"][i].tolist(),
+                        "omega_body_rad_s": c["final_omega_body_rad_s"][i].tolist(),
+                    },
+                    "stations": {
+                        "drift_m": c["station_drift_m"][i].tolist(),
+                        "speed_m_s": c["station_speed_m_s"][i].tolist(),
+                        "angular_speed_rad_s": c["station_angular_speed_rad_s"][i].tolist(),
+                        "time_s": c["station_time_s"][i].tolist(),
+                    },
+                    "history_sha256": history_shas[i],
+                }
+            )
+        )
+    return out
