@@ -60,7 +60,7 @@ def _fly_command(args) -> int:
 
     from fragmodel.aero.table import MachClampWarning
     from fragmodel.flight.api import HISTORY_COLUMNS, Body, fly
-    from fragmodel.flight.config import load_fly_config
+    from fragmodel.flight.toml import load_fly_config
 
     progress, bar = _progress("coefficient table")
     try:

@@ -57,6 +57,6 @@ def test_a_csv_without_the_line_is_marked_defaulted(tmp_path):
 
 
 def test_the_old_import_path_still_works():
-    from fragmodel.flight.config import moments_about_center_of_mass
+    from fragmodel.flight.toml import moments_about_center_of_mass
 
     assert moments_about_center_of_mass is table_for_fragment.__globals__["moments_about_center_of_mass"]

@@ -201,7 +201,7 @@ def test_any_member_can_be_reflown_from_the_outputs(quick):
     import numpy as np
 
     from fragmodel.ensemble import EnsembleSpec, MemberResults, run_members
-    from fragmodel.flight.config import parse_aero_section, parse_fragment_section
+    from fragmodel.flight.toml import parse_aero_section, parse_fragment_section
 
     out, s = quick
     doc = tomllib.loads(QUICK.read_text())

@@ -12,7 +12,7 @@ import pytest
 
 from fragmodel.cli import main
 from fragmodel.flight import ConstantDrag, NoAero
-from fragmodel.flight import config as fc
+from fragmodel.flight import toml as fc
 from fragmodel.frames import quat_to_matrix, rotation_matrix_ypr
 
 REPO = Path(__file__).resolve().parents[2]
