@@ -102,12 +102,13 @@ def test_study_default_uses_all_cores_when_the_pool_forks(spec, full, monkeypatc
     is running); a pool that would have to be spawned goes through the timed pilot instead."""
     from fragmodel.ensemble import study
     from fragmodel.ensemble.run import RunInfo
+    from fragmodel.ensemble.study import policy as study_policy
     from fragmodel.ensemble.spec import sample_members
     from fragmodel.flight import Body, api
 
     states, _ = sample_members(spec, np.arange(6))
     body = Body.from_mass_properties(spec.fragment.mass)
-    monkeypatch.setattr(study, "_cores", lambda: 2)
+    monkeypatch.setattr(study_policy, "cores", lambda: 2)
     policy = study.ParallelPolicy(pilot_members=2)
     for method, expect in (("fork", 2), ("running", 2), ("spawn", 1)):
         monkeypatch.setattr(api, "pool_start_method", lambda w, m=method: m)

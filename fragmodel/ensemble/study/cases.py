@@ -1,0 +1,276 @@
+"""The study's cases: flying them (:func:`_fly`, :func:`_run_cases`), their labels and history decimation.
+
+Cases and reuse: the orientation ensemble is the ``[ensemble]`` as given (with histories, for
+the trajectory, velocity-distance and body-rate figures and the tumbling classification); each
+spin case replaces the angular speed by a fixed value; each size case scales the fragment to the
+length L (s = L / L0) and stops at ``stop_distance_m``. All cases use the same root seed, so
+member i has the same orientation (and spin axis) in every case. A spin case identical to the
+orientation ensemble (same spin, same n) reuses its members instead of flying them again.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import numpy as np
+
+from fragmodel.aero.table import MachClampWarning
+from fragmodel.ensemble.results import MemberResults
+from fragmodel.ensemble.spec import EnsembleSpec
+from fragmodel.ensemble.study import policy as policy_mod
+from fragmodel.ensemble.study.policy import POLICY, ParallelPolicy
+from fragmodel.ensemble.tumbling import TumblingOptions
+
+
+def _decimate(h: dict, points: int) -> dict:
+    m = h["time_s"].size
+    if m <= points:
+        return h
+    keep = np.unique(np.concatenate([np.linspace(0, m - 1, points).round().astype(int), [m - 1]]))
+    return {k: v[keep] for k, v in h.items()}
+
+
+#: Flight time assumed for the history decimation when no stop condition gives an estimate (s).
+_FALLBACK_FLIGHT_S = 1.0
+
+
+def _history_every(integrator, stops, mass_kg: float, drag_b: float, v0: float, points: int) -> int:
+    """History decimation (record every k-th step) for about ``points`` samples per flight.
+
+    Fixed step: k from the 1DOF flight-time estimate (eq. C.7-C.9 with ``b = 0.5 C_D rho A`` of
+    the mean drag: ``t = (m/b)(1/v1 - 1/v0)`` to a speed v1, ``(m/b)(exp(b d/m) - 1)/v0`` to a
+    distance d, ``d/v0`` without drag) or the time stop, whichever is shortest; without any of
+    these :data:`_FALLBACK_FLIGHT_S`. Adaptive: 1 (its steps are few; decimated after the run).
+    """
+    if integrator.method != "rk4":
+        return 1
+    times = []
+    if drag_b > 0:
+        k = mass_kg / drag_b
+        for v1 in (stops.horizontal_speed_m_s, stops.speed_m_s):
+            if v1 is not None and v1 < v0:
+                times.append(k * (1.0 / v1 - 1.0 / v0))
+        if stops.distance_m is not None:
+            times.append(k * math.expm1(min(stops.distance_m / k, 50.0)) / v0)
+    elif stops.distance_m is not None:
+        times.append(stops.distance_m / v0)
+    if stops.time_s is not None:
+        times.append(stops.time_s)
+    t = min(times) if times else _FALLBACK_FLIGHT_S
+    return max(1, round(t / integrator.dt_s / points))
+
+
+def _case_label(kind: str, value: float) -> str:
+    if kind == "spin":
+        return f"spin {value:g} deg/s"
+    return f"size {value * 100:g} cm"
+
+
+def _fly(
+    body,
+    aero,
+    states,
+    config,
+    scale,
+    workers,
+    progress,
+    info,
+    decisions: list,
+    label: str,
+    policy: ParallelPolicy = POLICY,
+):
+    """:func:`fragmodel.flight.fly_batch` with the study's choice of processes (see ParallelPolicy)."""
+    from fragmodel.flight import fly_batch
+
+    n = len(states)
+    t0 = time.perf_counter()
+
+    def fly(a, b, w, prog):
+        with warnings.catch_warnings():
+            # counted over the whole batch below instead of once per call
+            warnings.simplefilter("ignore", MachClampWarning)
+            return fly_batch(
+                body,
+                aero,
+                states[a:b],
+                config,
+                scale=None if scale is None else scale[a:b],
+                workers=w,
+                progress=prog,
+            )
+
+    from fragmodel.flight.api import pool_start_method
+
+    cores = policy_mod.cores()  # looked up at call time (tests patch it)
+    method = pool_start_method(cores) if cores > 1 else "none"
+    if workers is not None or n <= policy.pilot_members or cores == 1:
+        w = workers if workers is not None else 1
+        res = fly(0, n, w, progress)
+        reason = "given" if workers is not None else ("small" if n <= policy.pilot_members else "one core")
+        decisions.append({"batch": label, "members": n, "workers": w, "reason": reason})
+        parts = [res]
+    elif policy.pool_start_s is None and method in ("running", "fork"):
+        res = fly(0, n, cores, progress)
+        decisions.append({"batch": label, "members": n, "workers": cores, "reason": f"pool {method}"})
+        parts = [res]
+    else:
+        k = policy.pilot_members
+        # one bar over the pilot and the rest, so the user sees n members, not n - pilot
+        from fragmodel.flight.api import progress_bar
+
+        bar = progress_bar(n, progress)
+        tp = time.perf_counter()
+        pilot = fly(0, k, 1, bar if bar is not None else False)
+        per_member = (time.perf_counter() - tp) / k
+        rest_s = per_member * (n - k)
+        start_s = policy.spawn_start_s if policy.pool_start_s is None else policy.pool_start_s
+        w = cores if rest_s * (1.0 - 1.0 / cores) > start_s else 1
+        decisions.append(
+            {
+                "batch": label,
+                "members": n,
+                "pilot_s_per_member": per_member,
+                "predicted_serial_rest_s": rest_s,
+                "pool_start": method,
+                "workers": w,
+            }
+        )
+        try:
+            parts = [pilot, fly(k, n, w, bar if bar is not None else False)]
+        finally:
+            if bar is not None:
+                bar.close()
+    info.add(time.perf_counter() - t0, n, int(sum(int(np.sum(p.steps)) for p in parts)))
+    res = _concat_batches(parts)
+    clamped = int(np.count_nonzero(res.mach_clamped_evaluations))
+    if clamped:
+        warnings.warn(
+            f"{label}: {clamped} of {n} trajectories evaluated the coefficient table outside its "
+            "Mach range (the table's end values were used)",
+            MachClampWarning,
+            stacklevel=2,
+        )
+    return res
+
+
+def _concat_batches(parts):
+    from types import SimpleNamespace
+
+    if len(parts) == 1:
+        return parts[0]
+    cat = {
+        k: np.concatenate([np.asarray(getattr(p, k)) for p in parts])
+        for k in (
+            "stop_reason",
+            "time_s",
+            "position_m",
+            "velocity_m_s",
+            "quaternion",
+            "omega_body_rad_s",
+            "steps",
+            "mach_clamped_evaluations",
+            "station_drift_m",
+            "station_speed_m_s",
+            "station_angular_speed_rad_s",
+            "station_time_s",
+        )
+    }
+    hist = None
+    if all(p.histories is not None for p in parts):
+        hist = [h for p in parts for h in p.histories]
+    return SimpleNamespace(stations_m=parts[0].stations_m, histories=hist, **cat)
+
+
+def _run_cases(
+    specs,
+    orient_spec,
+    orient,
+    workers,
+    progress,
+    info,
+    say,
+    decisions: list,
+    tumbling: TumblingOptions | None = None,
+) -> list[MemberResults]:
+    """Fly the cases, reusing the orientation ensemble for a case identical to it, and batching
+    the rest through one integration (cases share body, model and configuration; they differ
+    only in initial states or scale), so a process pool starts at most once per batch."""
+    from fragmodel.ensemble.run import _to_member_results
+    from fragmodel.ensemble.spec import sample_members
+    from fragmodel.flight import Body
+
+    out: list = [None] * len(specs)
+    todo = []
+    for k, s in enumerate(specs):
+        if orient_spec is not None and _same_members(s, orient_spec):
+            say(f"{s.label}: same members as the orientation ensemble (reused)")
+            res = orient.take(np.arange(len(orient)))
+            res.histories = None
+            out[k] = res
+        else:
+            todo.append(k)
+    if not todo:
+        return out
+    states, scales, idx = [], [], []
+    for k in todo:
+        i = np.arange(specs[k].n)
+        st, sc = sample_members(specs[k], i)
+        states.append(st)
+        scales.append(sc)
+        idx.append(i)
+    allst, allsc = np.concatenate(states), np.concatenate(scales)
+    label = ", ".join(specs[k].label for k in todo)
+    say(f"{label}: {len(allst)} trajectories ...")
+    s0 = specs[todo[0]]
+    body = Body.from_mass_properties(s0.fragment.mass)
+    res = _fly(
+        body,
+        s0.aero,
+        allst,
+        s0.config,
+        None if np.all(allsc == 1.0) else allsc,
+        workers,
+        progress,
+        info,
+        decisions,
+        label,
+    )
+    a = 0
+    for k, i, st, sc in zip(todo, idx, states, scales, strict=True):
+        b = a + len(i)
+        out[k] = _to_member_results(specs[k], i, st, sc, _slice_batch(res, a, b), tumbling)
+        a = b
+    return out
+
+
+def _slice_batch(res, a: int, b: int):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(
+        stop_reason=res.stop_reason[a:b],
+        time_s=res.time_s[a:b],
+        position_m=res.position_m[a:b],
+        velocity_m_s=res.velocity_m_s[a:b],
+        quaternion=res.quaternion[a:b],
+        omega_body_rad_s=res.omega_body_rad_s[a:b],
+        steps=res.steps[a:b],
+        mach_clamped_evaluations=res.mach_clamped_evaluations[a:b],
+        stations_m=res.stations_m,
+        station_drift_m=res.station_drift_m[a:b],
+        station_speed_m_s=res.station_speed_m_s[a:b],
+        station_angular_speed_rad_s=res.station_angular_speed_rad_s[a:b],
+        station_time_s=res.station_time_s[a:b],
+        histories=None if res.histories is None else res.histories[a:b],
+    )
+
+
+def _same_members(a: EnsembleSpec, b: EnsembleSpec) -> bool:
+    """Whether two specs give identical final results (everything but label, history and stations)."""
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        d.pop("label")
+        d["config"].pop("history_every")
+        d["config"].pop("drift_stations_m")
+    return da == db and a.aero is b.aero and a.fragment is b.fragment
