@@ -69,7 +69,7 @@ def main() -> int:
     from fragmodel.ensemble.run import run_members
     from fragmodel.geometry import example_fragment_path
     from services.catalog.blobs.store import BlobStore, make_backend
-    from services.catalog.ensembles.service import _science
+    from services.catalog.ensembles.spec import _science
     from services.catalog.jobs.execute import execute_job
 
     print(f"load average at start: {os.getloadavg()}", flush=True)
@@ -109,7 +109,7 @@ def main() -> int:
             for _ in range(args.repeats):
                 seed += 1
                 s2 = settings.model_copy(update={"ensemble_batch_size": batch})
-                from services.catalog.ensembles import service as ens_service
+                from services.catalog.ensembles import creation as ens_service
 
                 with session_scope(fleet.direct_url) as s:
                     row, _, ids = ens_service.create_ensemble(
@@ -194,8 +194,8 @@ def main() -> int:
         from sqlalchemy.dialects.postgresql import insert as pg_insert
 
         from services.catalog.ensembles.handlers import INSERT_ROWS
+        from services.catalog.ensembles.members import _member_rows
         from services.catalog.ensembles.models import TrajectoryMember
-        from services.catalog.ensembles.service import _member_rows
 
         res = run_members(spec, indices=np.arange(200), workers=1, progress=False)
         template = _member_rows(spec_eid, res, [None] * 200)

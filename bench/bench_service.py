@@ -33,8 +33,9 @@ from services.catalog.aero import service as aero  # noqa: E402
 from services.catalog.aero.models import AeroDatabase  # noqa: E402
 from services.catalog.blobs.store import BlobStore, LocalBlobBackend  # noqa: E402
 from services.catalog.db import dispose_engines, session_scope  # noqa: E402
-from services.catalog.ensembles import service as ensembles  # noqa: E402
+from services.catalog.ensembles import creation as ensembles  # noqa: E402
 from services.catalog.ensembles.models import Ensemble  # noqa: E402
+from services.catalog.ensembles.spec import build_spec  # noqa: E402
 from services.catalog.fragments import service as fragments  # noqa: E402
 from services.catalog.jobs.runner import LocalJobRunner  # noqa: E402
 from services.catalog.settings import Settings  # noqa: E402
@@ -145,7 +146,7 @@ def main() -> int:
         sampling = {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 1000.0}}
         direct, service_t = [], []
         for r in range(args.repeats):
-            spec = ensembles.build_spec(
+            spec = build_spec(
                 science_fragment=science, table=table, n=args.members, seed=r, stop=stop, sampling=sampling
             )
             t0 = time.perf_counter()

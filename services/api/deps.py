@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session
 from services.api.common import Id
 from services.catalog.auth import service as auth
 from services.catalog.blobs.store import BlobStore
-from services.catalog.ensembles import service as ensembles
+from services.catalog.ensembles import creation as ensembles
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment

@@ -173,8 +173,8 @@ def test_member_export_is_every_library_column_bit_for_bit(client, app, with_his
     import pyarrow.parquet as pq
 
     from fragmodel.ensemble.run import run_members
-    from services.catalog.ensembles import service
     from services.catalog.ensembles.models import Ensemble
+    from services.catalog.ensembles.spec import _science
 
     e = with_history
     r = client.get(e["members_url"], params={"format": fmt})
@@ -184,7 +184,7 @@ def test_member_export_is_every_library_column_bit_for_bit(client, app, with_his
     else:
         table = pq.read_table(io.BytesIO(r.content))
     with app.state.sessions() as s:
-        spec = service._science(session=s, blobs=app.state.blobs, ensemble=s.get(Ensemble, e["id"]))
+        spec = _science(session=s, blobs=app.state.blobs, ensemble=s.get(Ensemble, e["id"]))
     ref = run_members(spec, indices=np.arange(6), workers=1, progress=False).flat_columns()
     missing = [c for c in ref if c not in table.column_names]
     assert not missing, f"library columns missing from the export: {missing}"
@@ -208,7 +208,7 @@ def test_member_export_is_every_library_column_bit_for_bit(client, app, with_his
 
 
 def test_warnings_of_counts_failed_and_step_limited_members():
-    from services.catalog.ensembles.service import warnings_of
+    from services.catalog.ensembles.summaries import warnings_of
 
     cols = {
         "stop_reason": ["failed", "max_steps", "distance", "failed"],

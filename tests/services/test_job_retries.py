@@ -46,8 +46,8 @@ def test_a_missing_blob_fails_the_job_at_once_naming_it(iso, tmp_path):  # noqa:
     from fragmodel.geometry.shapes import box
     from services.catalog.aero import service as aero
     from services.catalog.blobs.store import BlobStore, LocalBlobBackend
+    from services.catalog.ensembles import creation as ensembles
     from services.catalog.ensembles import handlers
-    from services.catalog.ensembles import service as ensembles
     from services.catalog.ensembles.models import Ensemble
     from services.catalog.fragments import service as fragments
 

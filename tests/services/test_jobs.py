@@ -16,7 +16,8 @@ from sqlalchemy import select, text, update
 
 from services.catalog.blobs.store import BlobStore, LocalBlobBackend
 from services.catalog.db import get_engine, session_scope, utcnow
-from services.catalog.ensembles import service as ensembles
+from services.catalog.ensembles import creation as ensembles
+from services.catalog.ensembles import members as ensemble_members
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
 from services.catalog.jobs import service as jobs
@@ -151,8 +152,8 @@ def test_restart_requeues_never_submitted_and_expired_jobs(iso):
     assert {r.status for r in rows} == {"done"}
     assert {r.id: r.attempts for r in rows}[ids[1]] == 2, "the dead worker's job ran once more"
     with session_scope(url) as s:
-        members = ensembles.list_members(
-            session=s, conditions=ensembles.member_conditions(ensemble_id=eid), limit=None
+        members = ensemble_members.list_members(
+            session=s, conditions=ensemble_members.member_conditions(ensemble_id=eid), limit=None
         )[0]
     assert [m.member_index for m in members] == list(range(12)), "every member exactly once"
 

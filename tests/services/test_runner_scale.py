@@ -19,7 +19,7 @@ import pytest
 from sqlalchemy import func, select
 
 from services.catalog.db import session_scope
-from services.catalog.ensembles import service as ensembles
+from services.catalog.ensembles import creation as ensembles
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
 from services.catalog.jobs.models import Job

@@ -79,7 +79,7 @@ def test_embedded_ensemble_of_many_batches_finishes(sqlite_settings):
     """15 batches on 2 concurrent workers: every member counted, the ensemble reaches 'done'."""
     from services.catalog.blobs.store import BlobStore, make_backend
     from services.catalog.db import session_factory
-    from services.catalog.ensembles import service as ensembles
+    from services.catalog.ensembles import creation as ensembles
     from services.catalog.ensembles.models import Ensemble, TrajectoryMember
     from services.catalog.fragments import service as fragments
     from services.catalog.jobs.runner import LocalJobRunner

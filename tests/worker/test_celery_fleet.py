@@ -20,7 +20,7 @@ def _library_members(client, ensemble_id: int, n: int) -> dict[str, np.ndarray]:
     from services.catalog.blobs.store import BlobStore, make_backend
     from services.catalog.db import session_scope
     from services.catalog.ensembles.models import Ensemble
-    from services.catalog.ensembles.service import _science
+    from services.catalog.ensembles.spec import _science
 
     settings = client.app.state.settings
     blobs = BlobStore(make_backend(settings.blob_location, None))

@@ -34,8 +34,9 @@ from services.api.ensembles.schemas import (
 )
 from services.api.errors import ErrorBody
 from services.api.fragments.schemas import FragmentPublic
-from services.catalog.ensembles import service
-from services.catalog.ensembles.service import FIGURES, MEMBER_SORTABLE
+from services.catalog.ensembles import creation, figures, members, summaries
+from services.catalog.ensembles.figures import FIGURES
+from services.catalog.ensembles.members import MEMBER_SORTABLE
 
 router = APIRouter(tags=["ensembles"])
 
@@ -64,7 +65,7 @@ def create_ensemble(
     background: BackgroundTasks,
     _key: WriteKey,
 ) -> EnsemblePublic:
-    row, created, job_ids = service.create_ensemble(
+    row, created, job_ids = creation.create_ensemble(
         session=session,
         blobs=blobs,
         fragment_id=body.fragment_id,
@@ -95,7 +96,7 @@ def list_ensembles(
     fragment_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     status: Literal["queued", "running", "done", "failed"] | None = None,
 ) -> EnsemblesPublic:
-    rows, count = service.list_ensembles(
+    rows, count = creation.list_ensembles(
         session=session, fragment_id=fragment_id, status=status, offset=offset, limit=limit
     )
     return EnsemblesPublic(data=[EnsemblePublic.of(r) for r in rows], count=count, offset=offset, limit=limit)
@@ -114,7 +115,7 @@ def get_ensemble(_read: ReadAccess, ensemble: EnsembleDep) -> EnsemblePublic:
     summary="Delete an ensemble with its members (running batches stop)",
 )
 def delete_ensemble(session: SessionDep, _key: WriteKey, row: EnsembleDep) -> Response:
-    service.delete_ensemble(session=session, ensemble=row)
+    creation.delete_ensemble(session=session, ensemble=row)
     return Response(status_code=204)
 
 
@@ -135,7 +136,7 @@ def extend_ensemble(
     _key: WriteKey,
     row: EnsembleDep,
 ) -> EnsemblePublic:
-    job_ids = service.extend_ensemble(
+    job_ids = creation.extend_ensemble(
         session=session,
         ensemble=row,
         additional=body.additional,
@@ -172,7 +173,7 @@ def list_members(
     sort: Annotated[str, Query(pattern="^-?(" + "|".join(MEMBER_SORTABLE) + ")$")] = "member_index",
     format: Literal["json", "csv", "parquet"] = "json",
 ):
-    cond = service.member_conditions(
+    cond = members.member_conditions(
         ensemble_id=ensemble_id,
         stop_reason=stop_reason,
         tumbling=tumbling,
@@ -183,7 +184,7 @@ def list_members(
     )
     if format == "json":
         page = limit or 50
-        rows, count = service.list_members(
+        rows, count = members.list_members(
             session=session, conditions=cond, sort=sort, offset=offset, limit=page
         )
         return MembersPublic(
@@ -191,10 +192,10 @@ def list_members(
             count=count,
             offset=offset,
             limit=page,
-            stations_m=service.stations_of(ensemble),
+            stations_m=members.stations_of(ensemble),
         )
-    rows, _ = service.list_members(session=session, conditions=cond, sort=sort, offset=offset, limit=limit)
-    results = service.member_results(ensemble=ensemble, rows=rows)
+    rows, _ = members.list_members(session=session, conditions=cond, sort=sort, offset=offset, limit=limit)
+    results = members.member_results(ensemble=ensemble, rows=rows)
     with tempfile.TemporaryDirectory(prefix="fragcat-export-") as tmp:
         path = Path(tmp) / f"members.{format}"
         if format == "csv":
@@ -216,7 +217,7 @@ def get_member(
     ensemble_id: Id, member_index: MemberIndex, session: SessionDep, _read: ReadAccess, _ensemble: EnsembleDep
 ) -> MemberPublic:
     return MemberPublic.of(
-        service.get_member(session=session, ensemble_id=ensemble_id, member_index=member_index)
+        members.get_member(session=session, ensemble_id=ensemble_id, member_index=member_index)
     )
 
 
@@ -234,8 +235,8 @@ def get_history(
     _read: ReadAccess,
     _ensemble: EnsembleDep,
 ) -> HistoryPublic:
-    member = service.get_member(session=session, ensemble_id=ensemble_id, member_index=member_index)
-    h = service.history(blobs=blobs, member=member)
+    member = members.get_member(session=session, ensemble_id=ensemble_id, member_index=member_index)
+    h = members.history(blobs=blobs, member=member)
     return HistoryPublic(
         member_index=member_index,
         time_s=h["time_s"].tolist(),
@@ -255,7 +256,7 @@ def get_history(
 def get_figure(
     name: str, session: SessionDep, blobs: BlobsDep, _read: ReadAccess, ensemble: EnsembleDep
 ) -> Response:
-    png = service.figure_png(session=session, blobs=blobs, ensemble=ensemble, name=name)
+    png = figures.figure_png(session=session, blobs=blobs, ensemble=ensemble, name=name)
     return Response(png, media_type="image/png")
 
 
@@ -277,7 +278,7 @@ def catalogue_summary(
     tag: Annotated[str | None, Query(max_length=64)] = None,
     material: Annotated[str | None, Query(max_length=100)] = None,
 ) -> CataloguePublic:
-    rows, count = service.catalogue_summary(
+    rows, count = summaries.catalogue_summary(
         session=session,
         distance_p95_min_m=distance_p95_min_m,
         distance_p95_max_m=distance_p95_max_m,

@@ -29,7 +29,8 @@ from services.api.ensembles.schemas import EnsemblePublic
 from services.api.fragments.schemas import FragmentPublic
 from services.api.web import render
 from services.catalog.aero import service as aero
-from services.catalog.ensembles import service as ensembles
+from services.catalog.ensembles import creation as ensembles
+from services.catalog.ensembles.figures import figure_png
 from services.catalog.errors import CatalogError, Conflict
 from services.catalog.fragments import service as fragments
 from services.catalog.fragments.service import SORTABLE
@@ -295,7 +296,7 @@ def ensemble_figure(
 ) -> Response:
     row = ensembles.get_ensemble(session=session, ensemble_id=ensemble_id)
     try:
-        png = ensembles.figure_png(session=session, blobs=blobs, ensemble=row, name=name)
+        png = figure_png(session=session, blobs=blobs, ensemble=row, name=name)
     except Conflict as exc:
         return _png(render.unavailable_png(exc.message))
     return _png(png)

@@ -18,14 +18,10 @@ from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from services.catalog.db import utcnow
+from services.catalog.ensembles.members import INSERT_ROWS, _member_rows
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
-from services.catalog.ensembles.service import (
-    INSERT_ROWS,
-    SUMMARY_REFRESH_S,
-    _member_rows,
-    _science,
-    refresh_summary,
-)
+from services.catalog.ensembles.spec import _science
+from services.catalog.ensembles.summaries import SUMMARY_REFRESH_S, refresh_summary
 from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
 
