@@ -24,12 +24,13 @@ from fragmodel.aero.table import CoefficientTable, MachClampWarning
 from fragmodel.atmosphere import ATMOSPHERES, ConstantAtmosphere, StandardAtmosphere, atmosphere_arrays
 from fragmodel.flight import kernels as K
 from fragmodel.flight import lanes as _lanes
+from fragmodel.flight.results import HISTORY_COLUMNS, BatchResult, FlightResult
 from fragmodel.flight.state import (
     OMEGA,
     POSITION,
     QUATERNION,
+    STATE_GROUPS,
     STATE_SIZE,
-    STOP_REASONS,
     VELOCITY,
     InitialState,
     pack_states,
@@ -55,10 +56,6 @@ __all__ = [
     "pool_start_method",
 ]
 
-STATE_GROUPS = {"position_m": POSITION, "velocity_m_s": VELOCITY, "quaternion": QUATERNION,
-                "omega_rad_s": OMEGA}
-HISTORY_COLUMNS = ("time_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s", "qw", "qx", "qy", "qz",
-                   "p_rad_s", "q_rad_s", "r_rad_s")
 _HISTORY_CHUNK_ROWS = 2048
 _CHUNK_MEMBERS = 64  # members per kernel call (progress granularity, process work unit)
 _LANE_CHUNK_MEMBERS = 256  # members per lane-kernel call: lanes refill within a call (docs/benchmarks.md)
@@ -443,170 +440,6 @@ class FlightConfig:
             raise ValueError(f"history_every must be a non-negative integer, got {self.history_every!r}")
         if not isinstance(self.rate_damping, (bool, np.bool_)):
             raise ValueError(f"rate_damping must be true or false, got {self.rate_damping!r}")
-
-
-# ----------------------------------------------------------------------------- results
-
-@dataclass
-class FlightResult:
-    """One trajectory's summary (SI).
-
-    Attributes
-    ----------
-    stop_reason : str, one of ``STOP_REASONS`` (not "running")
-    time_s : float, s
-    position_m, velocity_m_s : (3,) float, inertial axes
-    quaternion : (4,) float, body -> inertial
-    omega_body_rad_s : (3,) float, body axes, rad/s
-    distance_m : float, m, downrange distance x at the stop
-    steps : int, accepted steps; rejected_steps : int (adaptive only)
-    stations_m, station_drift_m, station_speed_m_s, station_angular_speed_rad_s,
-    station_time_s : (k,) float (NaN for a station not reached)
-    history : (m, 14) float or None, columns ``HISTORY_COLUMNS``
-    mach_clamped_evaluations : int, load evaluations whose Mach was outside the table
-    """
-
-    stop_reason: str
-    time_s: float
-    position_m: np.ndarray
-    velocity_m_s: np.ndarray
-    quaternion: np.ndarray
-    omega_body_rad_s: np.ndarray
-    distance_m: float
-    steps: int
-    rejected_steps: int
-    stations_m: np.ndarray
-    station_drift_m: np.ndarray
-    station_speed_m_s: np.ndarray
-    station_angular_speed_rad_s: np.ndarray
-    station_time_s: np.ndarray
-    history: np.ndarray | None = None
-    mach_clamped_evaluations: int = 0
-
-    @property
-    def final_speed_m_s(self) -> float:
-        return float(np.linalg.norm(self.velocity_m_s))
-
-    @property
-    def final_angular_speed_deg_s(self) -> float:
-        return float(np.degrees(np.linalg.norm(self.omega_body_rad_s)))
-
-    @property
-    def lateral_drift_m(self) -> float:
-        return float(np.hypot(self.position_m[1], self.position_m[2]))
-
-    def to_dict(self) -> dict:
-        """JSON-ready summary with the keys of ``fragmodel fly --json``."""
-        def fl(a):
-            return [float(x) for x in np.asarray(a)]
-
-        return {
-            "stop_reason": self.stop_reason,
-            "time_s": float(self.time_s),
-            "distance_m": float(self.distance_m),
-            "final_speed_m_s": self.final_speed_m_s,
-            "final_angular_speed_deg_s": self.final_angular_speed_deg_s,
-            "lateral_drift_m": self.lateral_drift_m,
-            "position_m": fl(self.position_m),
-            "velocity_m_s": fl(self.velocity_m_s),
-            "quaternion": fl(self.quaternion),
-            "angular_velocity_body_rad_s": fl(self.omega_body_rad_s),
-            "steps": int(self.steps),
-            "rejected_steps": int(self.rejected_steps),
-            "mach_clamped_evaluations": int(self.mach_clamped_evaluations),
-            "stations": [
-                {"x_m": float(x), "drift_m": _none_nan(d), "speed_m_s": _none_nan(s),
-                 "angular_speed_deg_s": _none_nan(np.degrees(w)), "time_s": _none_nan(t)}
-                for x, d, s, w, t in zip(self.stations_m, self.station_drift_m, self.station_speed_m_s,
-                                         self.station_angular_speed_rad_s, self.station_time_s,
-                                         strict=True)
-            ],
-        }
-
-
-def _none_nan(v) -> float | None:
-    v = float(v)
-    return None if math.isnan(v) else v
-
-
-@dataclass
-class BatchResult:
-    """Per-member arrays of :func:`fly_batch` (n members, k drift stations).
-
-    Attributes
-    ----------
-    stop_reason : (n,) str; stop_code : (n,) int (index into ``STOP_REASONS``)
-    time_s, distance_m : (n,) float
-    position_m, velocity_m_s, omega_body_rad_s : (n, 3) float; quaternion : (n, 4) float
-    steps, rejected_steps, mach_clamped_evaluations : (n,) int
-    stations_m : (k,) float; station_drift_m, station_speed_m_s, station_angular_speed_rad_s,
-    station_time_s : (n, k) float (NaN where a station was not reached)
-    histories : list of (m_i, 14) arrays, or None
-    kernel : "lanes" or "scalar", the integrator kernel that flew the batch
-    kernel_note : str or None, why the scalar kernel flew a batch the lane kernel could not
-        (the adaptive integrator), None otherwise
-    parallel : "threads", "processes" or "none" (one worker)
-    """
-
-    stop_code: np.ndarray
-    time_s: np.ndarray
-    position_m: np.ndarray
-    velocity_m_s: np.ndarray
-    quaternion: np.ndarray
-    omega_body_rad_s: np.ndarray
-    steps: np.ndarray
-    rejected_steps: np.ndarray
-    mach_clamped_evaluations: np.ndarray
-    stations_m: np.ndarray
-    station_drift_m: np.ndarray
-    station_speed_m_s: np.ndarray
-    station_angular_speed_rad_s: np.ndarray
-    station_time_s: np.ndarray
-    histories: list | None = None
-    kernel: str = "scalar"
-    kernel_note: str | None = None
-    parallel: str = "none"
-
-    @property
-    def stop_reason(self) -> np.ndarray:
-        return np.array(STOP_REASONS, dtype=object)[self.stop_code].astype(str)
-
-    @property
-    def distance_m(self) -> np.ndarray:
-        return self.position_m[:, 0].copy()
-
-    @property
-    def speed_m_s(self) -> np.ndarray:
-        return np.linalg.norm(self.velocity_m_s, axis=1)
-
-    def __len__(self) -> int:
-        return int(self.stop_code.shape[0])
-
-    def member(self, i: int) -> FlightResult:
-        """Member ``i`` as a :class:`FlightResult`."""
-        return FlightResult(
-            stop_reason=STOP_REASONS[int(self.stop_code[i])], time_s=float(self.time_s[i]),
-            position_m=self.position_m[i].copy(), velocity_m_s=self.velocity_m_s[i].copy(),
-            quaternion=self.quaternion[i].copy(), omega_body_rad_s=self.omega_body_rad_s[i].copy(),
-            distance_m=float(self.position_m[i, 0]), steps=int(self.steps[i]),
-            rejected_steps=int(self.rejected_steps[i]), stations_m=self.stations_m.copy(),
-            station_drift_m=self.station_drift_m[i].copy(),
-            station_speed_m_s=self.station_speed_m_s[i].copy(),
-            station_angular_speed_rad_s=self.station_angular_speed_rad_s[i].copy(),
-            station_time_s=self.station_time_s[i].copy(),
-            history=None if self.histories is None else self.histories[i],
-            mach_clamped_evaluations=int(self.mach_clamped_evaluations[i]),
-        )
-
-    def to_dict(self) -> dict:
-        """JSON-ready arrays (lists)."""
-        d = {k: np.asarray(getattr(self, k)).tolist() for k in (
-            "time_s", "position_m", "velocity_m_s", "quaternion", "omega_body_rad_s", "steps",
-            "rejected_steps", "mach_clamped_evaluations", "stations_m", "station_drift_m",
-            "station_speed_m_s", "station_angular_speed_rad_s", "station_time_s")}
-        d["stop_reason"] = self.stop_reason.tolist()
-        d["distance_m"] = self.distance_m.tolist()
-        return d
 
 
 # ----------------------------------------------------------------------------- running

@@ -26,6 +26,7 @@ __all__ = [
     "QUATERNION",
     "OMEGA",
     "IX", "IY", "IZ", "IVX", "IVY", "IVZ", "IQW", "IQX", "IQY", "IQZ", "IP", "IQ", "IR",
+    "STATE_GROUPS",
     "STOP_REASONS",
     "InitialState",
     "pack_states",
@@ -41,6 +42,9 @@ POSITION = slice(IX, IZ + 1)
 VELOCITY = slice(IVX, IVZ + 1)
 QUATERNION = slice(IQW, IQZ + 1)
 OMEGA = slice(IP, IR + 1)
+# The four groups by name (SI unit in the name): per-group integrator tolerances use these keys.
+STATE_GROUPS = {"position_m": POSITION, "velocity_m_s": VELOCITY, "quaternion": QUATERNION,
+                "omega_rad_s": OMEGA}
 
 # Stop reason codes written by the kernels (index into STOP_REASONS).
 RUNNING = 0
