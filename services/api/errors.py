@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -56,7 +57,7 @@ def error_response(
     details: list | None = None,
     headers: dict | None = None,
 ) -> JSONResponse:
-    body = {"error": {"code": code, "message": message}}
+    body: dict[str, dict[str, Any]] = {"error": {"code": code, "message": message}}
     if field is not None:
         body["error"]["field"] = field
     if details is not None:
@@ -124,7 +125,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_request: Request, exc: RequestValidationError):
-        details = _jsonable(exc.errors())
+        details = _jsonable(list(exc.errors()))
         return error_response(422, "invalid", _validation_message(details), details=details)
 
     @app.exception_handler(HTTPException)

@@ -37,7 +37,7 @@ def health(request: Request):
     The blob store must also hold the newest and oldest blob the catalogue records (a store
     started from the wrong directory is empty: it answers, but every read would fail)."""
     state = request.app.state
-    db = {"ok": True}
+    db: dict[str, bool | str] = {"ok": True}
     try:
         with state.sessions() as session:
             session.execute(text("SELECT 1"))

@@ -198,7 +198,7 @@ class BlobStore:
         if newest is None:
             return {"known_blobs_checked": 0}
         oldest = session.scalar(select(Blob.sha256).order_by(Blob.created_at.asc(), Blob.sha256).limit(1))
-        shas = [newest] if oldest == newest else [newest, oldest]
+        shas = [newest] if oldest in (None, newest) else [newest, oldest]
         for sha in shas:
             self.backend.probe(sha)
         return {"known_blobs_checked": len(shas)}
@@ -206,7 +206,7 @@ class BlobStore:
     # Arrays: one .npz per blob, the database keeps only what is queried.
     def put_arrays(self, *, session: Session, arrays: dict[str, np.ndarray]) -> str:
         buf = io.BytesIO()
-        np.savez(buf, **arrays)
+        np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
         return self.put(session=session, data=buf.getvalue(), media_type=NPZ_MEDIA_TYPE)
 
     def get_arrays(self, sha256: str) -> dict[str, np.ndarray]:

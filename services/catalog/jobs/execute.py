@@ -129,7 +129,7 @@ def execute_job(job_id: int, settings: Settings | None = None) -> Outcome:
         )
         if attempt is None:
             return Outcome()
-        job = session.get(Job, job_id)
+        job = session.get_one(Job, job_id)
         ctx = JobContext(
             job_id=job_id,
             kind=job.kind,
@@ -176,7 +176,7 @@ def _record_failure(ctx: JobContext, exc: Exception, settings: Settings) -> Outc
             retry_delay_s=delay,
         )
         if status == "failed":
-            mark_failed(session, session.get(Job, ctx.job_id))
+            mark_failed(session, session.get_one(Job, ctx.job_id))
     if status == "queued":
         log.warning(
             "job %s (%s) attempt %s failed, retry in %.1f s: %s",

@@ -18,6 +18,7 @@ expired leases and publish queued jobs that were never sent (or whose send is ol
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 import os
@@ -241,7 +242,7 @@ class LocalJobRunner:
                 if isinstance(exc, BrokenProcessPool):
                     self._retire_executor("broken")
                 return
-        future.add_done_callback(lambda f, j=job_id: self._done(j, f))
+        future.add_done_callback(functools.partial(self._done, job_id))
 
     def _run_in_thread(self, job_id: int):
         from services.catalog.jobs.execute import execute_job
@@ -258,7 +259,7 @@ class LocalJobRunner:
         if why == "broken":  # its queued jobs were cancelled: the next sweep sends every queued job
             self._resend_all = True
             self._wake.set()
-            self._retired = [ex for ex in self._retired if _pool_processes(ex)] + [old]
+            self._retired = [ex for ex in self._retired if _pool_processes(ex)] + ([old] if old else [])
 
     def _done(self, job_id: int, future: Future) -> None:
         with self._lock:
@@ -378,7 +379,8 @@ class CeleryPublisher:
 
     def kinds(self, job_ids: list[int]) -> dict[int, str]:
         with self.sessions() as session:
-            return dict(session.execute(select(Job.id, Job.kind).where(Job.id.in_(job_ids))).all())
+            rows = session.execute(select(Job.id, Job.kind).where(Job.id.in_(job_ids)))
+            return {job_id: kind for job_id, kind in rows}
 
     def publish(self, job_ids: list[int], countdown: float | None = None) -> None:
         kinds = self.kinds(job_ids)

@@ -29,8 +29,9 @@ import socket
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
+from typing import Any, cast
 
-from sqlalchemy import func, or_, select, text, update
+from sqlalchemy import CursorResult, Result, func, or_, select, text, update
 from sqlalchemy.dialects.postgresql import insert as pg_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
@@ -124,7 +125,7 @@ def _now(session: Session):
 def _db_now(session: Session) -> datetime:
     """The database clock's value (PostgreSQL) or this process's UTC clock (SQLite)."""
     if session.get_bind().dialect.name == "postgresql":
-        return session.scalar(select(func.now()))
+        return session.execute(select(func.now())).scalar_one()
     return utcnow()
 
 
@@ -169,7 +170,7 @@ def enqueue(
     job_id = session.scalar(stmt)
     if job_id is not None:
         return job_id, True
-    return session.scalar(select(Job.id).where(Job.input_hash == input_hash)), False
+    return session.execute(select(Job.id).where(Job.input_hash == input_hash)).scalar_one(), False
 
 
 def claim(
@@ -207,6 +208,11 @@ def claim(
     return attempt
 
 
+def _changed(result: Result[Any]) -> int:
+    """Rows an UPDATE changed (``Session.execute`` is typed as returning a plain ``Result``)."""
+    return cast("CursorResult[Any]", result).rowcount
+
+
 def heartbeat(*, session: Session, job_id: int, attempt: int, lease_s: float) -> bool:
     """Extend the lease of a job this owner still holds; False if it lost the job."""
     now = _now(session)
@@ -215,7 +221,7 @@ def heartbeat(*, session: Session, job_id: int, attempt: int, lease_s: float) ->
         .where(Job.id == job_id, Job.attempts == attempt, Job.status == "running")
         .values(lease_until=now + timedelta(seconds=lease_s), heartbeat_at=now)
     )
-    return result.rowcount == 1
+    return _changed(result) == 1
 
 
 def finish(*, session: Session, job_id: int, attempt: int, result_sha256: str | None = None) -> bool:
@@ -231,14 +237,14 @@ def finish(*, session: Session, job_id: int, attempt: int, result_sha256: str | 
             result_sha256=result_sha256,
         )
     )
-    return result.rowcount == 1
+    return _changed(result) == 1
 
 
 def backoff_s(attempt: int, *, base_s: float, cap_s: float, rng: random.Random | None = None) -> float:
     """Delay before retry number ``attempt`` (1, 2, ...): ``base * 2**(attempt-1)``, capped, with
     jitter uniform in [0.5, 1.5) so that workers failing together do not retry together."""
-    rng = rng or random
-    return min(cap_s, base_s * 2.0 ** max(attempt - 1, 0)) * (0.5 + rng.random())
+    jitter = (rng or random).random()
+    return min(cap_s, base_s * 2.0 ** max(attempt - 1, 0)) * (0.5 + jitter)
 
 
 def fail(
@@ -312,7 +318,7 @@ def take_over_dead(*, session: Session, host: str | None = None) -> list[int]:
     owners = session.scalars(
         select(Job.owner).where(Job.status == "running", Job.owner.like(f"{host}:%")).distinct()
     )
-    dead = [o for o in owners if owner_alive(o, host) is False]
+    dead = [o for o in owners if o is not None and owner_alive(o, host) is False]
     return release(session=session, owners=dead, reason="its owner process is gone")
 
 
