@@ -3,13 +3,11 @@ Figures 4-2 (cube, wind axes) and 5-1 (fragment)."""
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from fragmodel.aero.derived import wind_axis_coefficients  # noqa: E402
+from fragmodel.aero.derived import wind_axis_coefficients
 
 __all__ = ["plot_coefficient_maps"]
 
@@ -23,7 +21,8 @@ def plot_coefficient_maps(table, mach_index: int = 0, axes: str = "wind", path=N
     mach_index : int
     axes : "wind" (C_D = -C_x,w, side forces C_y,w, C_z,w and wind-axis moments, Figure 4-2)
         or "body" (Cx..Cn as stored, Figure 5-1)
-    path : str or None, write a PNG there
+    path : str, os.PathLike, a binary file-like object (e.g. ``io.BytesIO``) or None: write a
+        PNG there
 
     Returns
     -------
@@ -43,7 +42,9 @@ def plot_coefficient_maps(table, mach_index: int = 0, axes: str = "wind", path=N
         names = ["$C_x$", "$C_y$", "$C_z$", "$C_l$", "$C_m$", "$C_n$"]
     a = np.append(table.alpha_deg, 180.0)  # close the periodic seam for the picture
     c = np.concatenate([c, c[:1]], axis=0)
-    fig, axs = plt.subplots(2, 3, figsize=(14, 7.5), sharex=True, sharey=True, constrained_layout=True)
+    fig = Figure(figsize=(14, 7.5), layout="constrained")  # object API: no pyplot figure registry
+    FigureCanvasAgg(fig)
+    axs = fig.subplots(2, 3, sharex=True, sharey=True)
     for k, ax in enumerate(axs.ravel()):
         cs = ax.contourf(a, table.beta_deg, c[..., k].T, levels=24, cmap="viridis")
         fig.colorbar(cs, ax=ax)
@@ -56,5 +57,5 @@ def plot_coefficient_maps(table, mach_index: int = 0, axes: str = "wind", path=N
     fig.suptitle(f"{name} {axes} axes, Mach {table.mach[mach_index]:g}, method {table.method}, "
                  f"A_r = {table.reference_area_m2:.4g} m^2, L_r = {table.reference_length_m:.4g} m")
     if path is not None:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, format="png")
     return fig

@@ -1,7 +1,10 @@
 """Figures of the ensemble study (report section 5), drawn from plain arrays.
 
 Every function takes arrays in SI units (converted to the report's display units here), writes
-one PNG of a fixed pixel size (:class:`FigureStyle`) and returns its path. Matplotlib is used
+one PNG of a fixed pixel size (:class:`FigureStyle`) to ``path`` and returns it. ``path`` is a
+file name (str or ``os.PathLike``; its directory is created, a :class:`~pathlib.Path` is returned)
+or a binary file-like object with ``write`` (e.g. ``io.BytesIO``; written at its position and
+returned as given), so a service can draw a figure in memory. Matplotlib is used
 through its object API on an Agg canvas (no global backend switch, no display needed).
 
 Figures: 5-2 trajectories (3D and yz view), 5-3 velocity vs distance with the 1DOF curves,
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -83,7 +87,11 @@ def _figure(double: bool = False, style: FigureStyle = STYLE, layout: str | None
     return fig
 
 
-def _save(fig: Figure, path, style: FigureStyle = STYLE) -> Path:
+def _save(fig: Figure, path, style: FigureStyle = STYLE) -> Path | BinaryIO:
+    """Write the PNG to a file name (-> Path) or a binary file-like object (-> the object)."""
+    if hasattr(path, "write"):
+        fig.savefig(path, dpi=style.dpi, format="png")
+        return path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=style.dpi, format="png")  # fixed size: no bbox_inches="tight"
@@ -105,12 +113,12 @@ def _histories_check(histories, name: str) -> list[np.ndarray]:
     return out
 
 
-def plot_trajectories(path, positions_m, title: str = "", style: FigureStyle = STYLE) -> Path:
+def plot_trajectories(path, positions_m, title: str = "", style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-2: 3D trajectories (left) and the yz-plane view looking along -x (right).
 
     Parameters
     ----------
-    path : output PNG
+    path : output PNG: a file name, or a binary file-like object (see the module docstring)
     positions_m : sequence of (T_i, 3) float, inertial positions of each member, m
     """
     pos = _histories_check(positions_m, "positions_m")
@@ -137,7 +145,7 @@ def plot_trajectories(path, positions_m, title: str = "", style: FigureStyle = S
 
 
 def plot_velocity_distance(path, distances_m, speeds_m_s, one_dof: dict | None = None,
-                           title: str = "", style: FigureStyle = STYLE) -> Path:
+                           title: str = "", style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-3: horizontal velocity vs downrange distance for every member, with 1DOF curves.
 
     Parameters
@@ -209,7 +217,7 @@ def _hist(ax, x, bins, log: bool, color: str) -> None:
 
 
 def plot_distance_histogram(path, distances_m, quantiles: dict | None = None, bins: int = 15,
-                            title: str = "", style: FigureStyle = STYLE) -> Path:
+                            title: str = "", style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-4: histogram of the distance to the stop condition.
 
     Parameters
@@ -236,7 +244,7 @@ def plot_distance_histogram(path, distances_m, quantiles: dict | None = None, bi
 
 
 def plot_angular_speed_histogram(path, angular_speed_rad_s, bins: int = 15, title: str = "",
-                                 style: FigureStyle = STYLE) -> Path:
+                                 style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-6: histogram of the final angular speed, shown in deg/s (log-spaced bins).
 
     Parameters
@@ -302,7 +310,7 @@ def _tick_labels_with_n(labels, counts) -> list[str]:
 
 
 def plot_drift_boxplots(path, station_drift_m, stations_m, title: str = "",
-                        style: FigureStyle = STYLE) -> Path:
+                        style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-5: box plots of the lateral drift at the downrange stations.
 
     Parameters
@@ -336,7 +344,7 @@ def plot_drift_boxplots(path, station_drift_m, stations_m, title: str = "",
 
 
 def plot_omega_body(path, omega_histories_rad_s, principal_axes, labels=None, title: str = "",
-                    style: FigureStyle = STYLE) -> Path:
+                    style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-7: body-axis angular velocity trajectories (p, q, r) with the principal axes.
 
     Parameters
@@ -409,7 +417,8 @@ def _auto_log(groups, style: FigureStyle = STYLE) -> bool:
 
 
 def plot_sweep_boxplots(path, groups, tick_labels, xlabel: str, ylabel: str, title: str = "",
-                        logy: bool | None = None, reference=None, style: FigureStyle = STYLE) -> Path:
+                        logy: bool | None = None, reference=None,
+                        style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Box plots of one quantity per case (Figures 5-9, 5-10, 5-12, 5-13).
 
     Parameters
@@ -449,7 +458,7 @@ def plot_sweep_boxplots(path, groups, tick_labels, xlabel: str, ylabel: str, tit
 
 
 def plot_size_speed(path, lengths_m, speeds_m_s, one_dof_curve=None, title: str = "",
-                    style: FigureStyle = STYLE) -> Path:
+                    style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Figure 5-11: box plots of the speed at the stop distance per size, with v(L) = v0 exp(-C/L).
 
     Parameters
@@ -483,7 +492,7 @@ def plot_size_speed(path, lengths_m, speeds_m_s, one_dof_curve=None, title: str 
 
 
 def plot_convergence(path, values, bootstrap_by_n: dict, key_label: str, title: str = "",
-                     style: FigureStyle = STYLE) -> Path:
+                     style: FigureStyle = STYLE) -> Path | BinaryIO:
     """Convergence: quantile estimates with bootstrap intervals against the member count.
 
     Parameters
