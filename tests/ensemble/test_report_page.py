@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from fragmodel.cli import main
-from fragmodel.ensemble.report import QUANTILE_COLUMNS, write_study_report
 from fragmodel.ensemble.stats import QUANTILE_KEYS
+from fragmodel.report.page import QUANTILE_COLUMNS, write_study_report
 
 ROOT = Path(__file__).resolve().parents[2]
 QUICK = ROOT / "examples" / "quick-study.toml"

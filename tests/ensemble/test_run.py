@@ -102,8 +102,8 @@ def test_study_default_uses_all_cores_when_the_pool_forks(spec, full, monkeypatc
     is running); a pool that would have to be spawned goes through the timed pilot instead."""
     from fragmodel.ensemble import study
     from fragmodel.ensemble.run import RunInfo
-    from fragmodel.ensemble.study import policy as study_policy
     from fragmodel.ensemble.spec import sample_members
+    from fragmodel.ensemble.study import policy as study_policy
     from fragmodel.flight import Body, api
 
     states, _ = sample_members(spec, np.arange(6))

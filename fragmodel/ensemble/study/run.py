@@ -16,7 +16,6 @@ import numpy as np
 
 from fragmodel.ensemble.analyses import one_dof_block, size_one_dof, steady_tumbling
 from fragmodel.ensemble.distributions import Distribution
-from fragmodel.ensemble.report import write_study_report
 from fragmodel.ensemble.results import MemberResults
 from fragmodel.ensemble.run import RunInfo
 from fragmodel.ensemble.spec import EnsembleSpec
@@ -32,6 +31,7 @@ from fragmodel.ensemble.study.summary import (
     _spin_row,
 )
 from fragmodel.ensemble.tumbling import TumblingOptions
+from fragmodel.report.page import write_study_report
 
 __all__ = ["run_study", "SUMMARY_KEYS"]
 
