@@ -22,6 +22,7 @@ from fragmodel.ensemble.spec import EnsembleSpec
 from fragmodel.ensemble.study import policy as policy_mod
 from fragmodel.ensemble.study.policy import POLICY, ParallelPolicy
 from fragmodel.ensemble.tumbling import TumblingOptions
+from fragmodel.flight import BatchResult
 
 
 def _decimate(h: dict, points: int) -> dict:
@@ -143,7 +144,7 @@ def _fly(
             if bar is not None:
                 bar.close()
     info.add(time.perf_counter() - t0, n, int(sum(int(np.sum(p.steps)) for p in parts)))
-    res = _concat_batches(parts)
+    res = parts[0] if len(parts) == 1 else BatchResult.concat(parts)
     clamped = int(np.count_nonzero(res.mach_clamped_evaluations))
     if clamped:
         warnings.warn(
@@ -153,34 +154,6 @@ def _fly(
             stacklevel=2,
         )
     return res
-
-
-def _concat_batches(parts):
-    from types import SimpleNamespace
-
-    if len(parts) == 1:
-        return parts[0]
-    cat = {
-        k: np.concatenate([np.asarray(getattr(p, k)) for p in parts])
-        for k in (
-            "stop_reason",
-            "time_s",
-            "position_m",
-            "velocity_m_s",
-            "quaternion",
-            "omega_body_rad_s",
-            "steps",
-            "mach_clamped_evaluations",
-            "station_drift_m",
-            "station_speed_m_s",
-            "station_angular_speed_rad_s",
-            "station_time_s",
-        )
-    }
-    hist = None
-    if all(p.histories is not None for p in parts):
-        hist = [h for p in parts for h in p.histories]
-    return SimpleNamespace(stations_m=parts[0].stations_m, histories=hist, **cat)
 
 
 def _run_cases(
@@ -240,30 +213,9 @@ def _run_cases(
     a = 0
     for k, i, st, sc in zip(todo, idx, states, scales, strict=True):
         b = a + len(i)
-        out[k] = _to_member_results(specs[k], i, st, sc, _slice_batch(res, a, b), tumbling)
+        out[k] = _to_member_results(specs[k], i, st, sc, res.slice(a, b), tumbling)
         a = b
     return out
-
-
-def _slice_batch(res, a: int, b: int):
-    from types import SimpleNamespace
-
-    return SimpleNamespace(
-        stop_reason=res.stop_reason[a:b],
-        time_s=res.time_s[a:b],
-        position_m=res.position_m[a:b],
-        velocity_m_s=res.velocity_m_s[a:b],
-        quaternion=res.quaternion[a:b],
-        omega_body_rad_s=res.omega_body_rad_s[a:b],
-        steps=res.steps[a:b],
-        mach_clamped_evaluations=res.mach_clamped_evaluations[a:b],
-        stations_m=res.stations_m,
-        station_drift_m=res.station_drift_m[a:b],
-        station_speed_m_s=res.station_speed_m_s[a:b],
-        station_angular_speed_rad_s=res.station_angular_speed_rad_s[a:b],
-        station_time_s=res.station_time_s[a:b],
-        histories=None if res.histories is None else res.histories[a:b],
-    )
 
 
 def _same_members(a: EnsembleSpec, b: EnsembleSpec) -> bool:
