@@ -61,3 +61,28 @@ def input_hash(kind: str, inputs: dict, *, model_version: str = MODEL_VERSION) -
     """SHA-256 (hex) of ``{"kind", "inputs", "model_version"}`` in canonical JSON."""
     doc = {"kind": kind, "inputs": inputs, "model_version": model_version}
     return hashlib.sha256(canonical_json(doc).encode()).hexdigest()
+
+
+def ensemble_input_hash(
+    *,
+    fragment_hash: str,
+    aero_hash: str | None,
+    tree: dict,
+    moments_transferred_from_m: list | None = None,
+    model_version: str = MODEL_VERSION,
+) -> str:
+    """The input hash of an ensemble: its fragment's and coefficient table's hashes (``aero_hash``
+    None for an analytic model) and ``tree``, the canonical ensemble tree
+    (``EnsembleSpec.to_dict()``, i.e. ``fragmodel.schema`` codec output: every field filled with
+    its default, unit-suffixed names, ``"version"``), so a request given in the v1 or the v2 body
+    shape, or with defaults spelled out, hashes the same. ``moments_transferred_from_m``: the
+    table's moments were moved to the centre of mass when flown (issue 9), a different computation.
+
+    The one function used by the service (``services.catalog.ensembles.creation``) and by the
+    spec v2 migration (``migrations/versions/2026_12_20_spec_v2.py``) that rewrites stored hashes.
+    """
+    inputs: dict = {"fragment": fragment_hash, "aero": aero_hash}
+    if moments_transferred_from_m is not None:
+        inputs["moments_transferred_from_m"] = moments_transferred_from_m
+    inputs["spec"] = tree
+    return input_hash("ensemble", inputs, model_version=model_version)
