@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -63,10 +65,10 @@ class Provider:
 
     name: str
     min_mach: float
-    compute: object
-    prepare: object
-    parse_options: object
-    compute_damping: object = None
+    compute: Callable[..., np.ndarray]
+    prepare: Callable[[Any], Any]
+    parse_options: Callable[[dict | None], Any]
+    compute_damping: Callable[..., np.ndarray] | None = None
     symmetric: bool = True
 
 
@@ -317,7 +319,7 @@ def assemble_table(plan: TablePlan, results, damping=None) -> CoefficientTable:
             if full_d is not None:
                 damps.append(s * full_d[iref])
             extrapolated.append(m)
-    flags = {"symmetry_planes": plan.planes}
+    flags: dict[str, Any] = {"symmetry_planes": plan.planes}
     if extrapolated:
         flags.update({"subsonic_extrapolated_mach": extrapolated, "subsonic_reference_mach": ref,
                       "subsonic_law": SUBSONIC_LAW})

@@ -133,7 +133,9 @@ def mirror_data(directions, *arrays, planes=()) -> tuple[np.ndarray, np.ndarray,
     """
     d = np.asarray(directions, dtype=float)
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    dirs, gid, outs = [], [], [[] for _ in arrays]
+    dirs: list[np.ndarray] = []
+    gid: list[int] = []
+    outs: list[list[np.ndarray]] = [[] for _ in arrays]
     for s, det in _group(planes):
         sd = d @ s.T
         for i in range(d.shape[0]):
@@ -182,6 +184,7 @@ class CorrectionFit:
             b = np.atleast_2d(np.asarray(base_part, dtype=float))
             out = self.scale[0] * (s - b) + self.scale[1] * b
         if self.kind in ("sh", "physical+sh"):
+            assert self.l_max is not None, "a spherical-harmonic correction has an l_max"
             basis, _ = real_spherical_harmonics(directions, self.l_max)
             out = out + basis @ self.sh_coefficients
         return out
@@ -274,14 +277,14 @@ def fit_correction(directions, cfd, surrogate, base_part=None, *, kinds=KINDS, l
         raise ValueError(f"kinds must be a non-empty subset of {KINDS}, got {list(kinds)}")
     dd, gid, (cc, ss, bb) = mirror_data(d, cfd, sur, base, planes=symmetry_planes)
 
-    candidates = []
+    candidates: list[tuple[str, int | None, float | None]] = []
     for kind in kinds:
         if kind == "physical":
             candidates.append((kind, None, None))
         else:
             candidates += [(kind, lm, r) for lm in l_max_values for r in ridge_values]
     cv = {"surrogate": _errors(cfd - sur)}
-    best = None
+    best: tuple[str, str, int | None, float | None] | None = None
     for kind, lm, r in candidates:
         pred = np.zeros_like(cfd)
         for i in range(k):
@@ -292,6 +295,8 @@ def fit_correction(directions, cfd, surrogate, base_part=None, *, kinds=KINDS, l
         cv[key] = _errors(cfd - pred)
         if best is None or cv[key]["rmse"] < cv[best[0]]["rmse"] - 1e-15:
             best = (key, kind, lm, r)
+    if best is None:
+        raise ValueError("no correction candidate could be fitted")
     key, kind, lm, r = best
     fit = _fit(kind, dd, cc, ss, bb, lm, r)
     fit.cv, fit.chosen, fit.n_directions = cv, key, k
@@ -332,10 +337,10 @@ def corrected_table(surrogate_table: CoefficientTable, cfd_by_mach: dict, *,
     report = {}
     cos_tol = math.cos(math.radians(match_tol_deg))
     for mach, (dirs, cfd) in sorted(cfd_by_mach.items()):
-        im = np.flatnonzero(np.abs(t.mach - float(mach)) < 1e-9)
-        if im.size != 1:
+        hits = np.flatnonzero(np.abs(t.mach - float(mach)) < 1e-9)
+        if hits.size != 1:
             raise ValueError(f"CFD at Mach {mach} but the table has Mach {t.mach.tolist()}")
-        im = int(im[0])
+        im = int(hits[0])
         dirs = np.asarray(dirs, dtype=float)
         dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
         cfd = np.asarray(cfd, dtype=float)

@@ -295,7 +295,7 @@ class CoefficientTable:
         }
         if self.damping is not None:
             arrays["damping"] = self.damping
-        np.savez_compressed(fh, **arrays)
+        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
 
     def save(self, path) -> None:
         """Write the table to ``path`` (``.npz`` with embedded JSON metadata)."""

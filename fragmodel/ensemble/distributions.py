@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.special import ndtri
@@ -78,7 +79,7 @@ class Distribution:
         missing = [k for k in _KEYS[kind] if k not in d]
         if missing:
             raise ValueError(f"{name}: kind {kind!r} needs {missing}")
-        params = []
+        params: list[tuple[str, Any]] = []
         for k in _KEYS[kind]:
             v = d[k]
             if k == "values":

@@ -191,6 +191,7 @@ def example_fragment() -> Fragment:
     **millimetres**), validated, once per process; each call returns its own copy of the mesh.
     """
     cached = _example_fragment_cached()
+    assert cached.mesh is not None  # made from its mesh
     return dataclasses.replace(cached, mesh=cached.mesh.copy())
 
 

@@ -73,7 +73,9 @@ def read_force_history(case_dir: Path, name: str = "forces") -> tuple[np.ndarray
     time_s : (n,) ; force_n : (n, 3) ; moment_n_m : (n, 3). Empty arrays before the first step.
     """
     root = Path(case_dir) / "postProcessing" / name
-    ts, fs, ms = [], [], []
+    ts: list[np.ndarray] = []  # per time directory: times (n,), forces (n, 3), moments (n, 3)
+    fs: list[np.ndarray] = []
+    ms: list[np.ndarray] = []
     dirs = sorted((d for d in root.iterdir() if d.is_dir()), key=lambda d: float(d.name)) \
         if root.is_dir() else []
     for d in dirs:

@@ -177,15 +177,23 @@ def unpack_polymesh(mesh_archive: bytes, case_dir: Path) -> dict:
         poly = Path(case_dir) / "constant" / "polyMesh"
         poly.mkdir(parents=True, exist_ok=True)
         for name in POLYMESH_FILES:
-            (poly / name).write_bytes(tar.extractfile(f"constant/polyMesh/{name}").read())
-        return json.loads(tar.extractfile("mesh.json").read())
+            (poly / name).write_bytes(_member(tar, f"constant/polyMesh/{name}"))
+        return json.loads(_member(tar, "mesh.json"))
+
+
+def _member(tar: tarfile.TarFile, name: str) -> bytes:
+    """The bytes of a regular file in the archive (KeyError if it is absent or not a file)."""
+    f = tar.extractfile(name)
+    if f is None:
+        raise KeyError(f"{name} is not a regular file in the mesh archive")
+    return f.read()
 
 
 def mesh_info(mesh_archive: bytes) -> dict:
     """``mesh.json`` of an archive (settings, cells, patches, reference length) without extracting."""
     try:
         with tarfile.open(fileobj=io.BytesIO(mesh_archive), mode="r:gz") as tar:
-            return json.loads(tar.extractfile("mesh.json").read())
+            return json.loads(_member(tar, "mesh.json"))
     except (tarfile.TarError, OSError, EOFError, KeyError) as exc:
         raise ValueError(f"not a mesh archive: {exc}") from None
 

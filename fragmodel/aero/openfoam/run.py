@@ -189,7 +189,7 @@ def run_orientation(mesh_archive: bytes, alpha_deg: float, beta_deg: float, mach
     settled, change, mean = False, math.inf, np.full(6, np.nan)
     t, c = np.zeros(0), np.zeros((0, 6))
     budget = None
-    raise_failure = None
+    raise_failure: tuple[str, str] | tuple[str] | None = None
     with open(log_path, "ab") as log:
         proc = subprocess.Popen([shutil.which("rhoCentralFoam") or "rhoCentralFoam"], cwd=case,
                                 env={**openfoam_env(), "PWD": str(case.resolve())}, stdout=log,
@@ -241,7 +241,8 @@ def run_orientation(mesh_archive: bytes, alpha_deg: float, beta_deg: float, mach
         reason, msg = _classify(log_bytes.decode("utf-8", "replace"))
         raise CFDFailure(f"{msg} (exit code {proc.returncode}) after {len(t)} steps", tail(log_bytes),
                          reason=reason, log=log_bytes, history_csv=hist, steps=len(t), wall_s=wall)
-    if raise_failure is not None and (raise_failure[0] != "unsettled" or raise_unsettled):
+    if raise_failure is not None and len(raise_failure) == 2 and (
+            raise_failure[0] != "unsettled" or raise_unsettled):
         raise CFDFailure(raise_failure[1], tail(log_bytes), reason=raise_failure[0], log=log_bytes,
                          history_csv=hist, steps=len(t), wall_s=wall)
     if not np.all(np.isfinite(mean)):  # unsettled and too short for a window: the last value
