@@ -9,6 +9,7 @@ the count enqueues the assemble job (fan-in through the database counter).
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import select, update
@@ -23,6 +24,9 @@ from services.catalog.hashing import input_hash
 from services.catalog.jobs import service as jobs
 from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
+
+if TYPE_CHECKING:  # fragmodel is imported inside the handlers: a worker that runs only batches skips it
+    from fragmodel.aero.table import CoefficientTable
 
 
 @functools.lru_cache(maxsize=4)
@@ -57,8 +61,10 @@ def run_chunk(ctx: JobContext) -> list[int]:
         db = session.get(AeroDatabase, ctx.aero_database_id)
         if db is None:
             raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
-        fragment = session.get(Fragment, db.fragment_id)
+        fragment = session.get_one(Fragment, db.fragment_id)
         plan = TablePlan.from_dict(db.parameters["plan"])
+        if fragment.mesh_sha256 is None:
+            raise ValueError(f"fragment {fragment.id} has no mesh to compute coefficients on")
         mesh_bytes = ctx.blobs.get(fragment.mesh_sha256)
         key = (
             fragment.input_hash,
@@ -106,7 +112,9 @@ def run_assemble(ctx: JobContext) -> list[int]:
 
     with ctx.sessions() as session:
         db = session.get(AeroDatabase, ctx.aero_database_id)
-        if db is not None and db.method == "openfoam":
+        if db is None:
+            raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
+        if db.method == "openfoam":
             return run_assemble_cfd(ctx)
         plan = TablePlan.from_dict(db.parameters["plan"])
         chunks = list(
@@ -165,7 +173,7 @@ def _science_of(ctx: JobContext):
         db = session.get(AeroDatabase, ctx.aero_database_id)
         if db is None:
             raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
-        fragment = session.get(Fragment, db.fragment_id)
+        fragment = session.get_one(Fragment, db.fragment_id)
         science = fragments.science_fragment(fragment=fragment, blobs=ctx.blobs)
         return db, science
 
@@ -197,7 +205,7 @@ def run_cfd_mesh(ctx: JobContext) -> list[int]:
         archive = mesh_fragment(body, plan.reference_length_m, settings, Path(tmp))
     follow = []
     with ctx.sessions.begin() as session:
-        db = _locked_database(session, ctx.aero_database_id)
+        db = _locked_database(session, ctx.database)
         sha = ctx.blobs.put(session=session, data=archive, media_type=cfd.MESH_MEDIA_TYPE)
         ctx.finish(session, result_sha256=sha)
         params = dict(db.parameters)
@@ -284,7 +292,7 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
                 blobs_out["history_sha256"] = (exc.history_csv, cfd.HISTORY_MEDIA_TYPE)
     follow = []
     with ctx.sessions.begin() as session:
-        db = _locked_database(session, ctx.aero_database_id)
+        db = _locked_database(session, ctx.database)
         for key, (data, media) in blobs_out.items():
             record[key] = ctx.blobs.put(session=session, data=data, media_type=media)
         sha = ctx.blobs.put(
@@ -302,7 +310,7 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
 MIN_CFD_FOR_FIT = 4
 
 
-def _cfd_at_nodes(table, cfd_by_mach: dict, planes) -> object:
+def _cfd_at_nodes(table: CoefficientTable, cfd_by_mach: dict, planes) -> CoefficientTable:
     """Too few CFD directions to fit a correction: the CFD values at their nodes (and mirror
     images), the uncorrected surrogate elsewhere; provenance codes as the corrected table's."""
     import math
@@ -403,7 +411,7 @@ def run_assemble_cfd(ctx: JobContext) -> list[int]:
         table.flags["cfd_failed_orientations"] = failed
         table.flags["cfd_not_fitted_mach"] = sorted(too_few)
     with ctx.sessions.begin() as session:
-        db = _locked_database(session, ctx.aero_database_id)
+        db = _locked_database(session, ctx.database)
         _store_table(session=session, blobs=ctx.blobs, row=db, table=table)
         extra = []
         if table.flags.get("cfd_not_fitted_mach"):

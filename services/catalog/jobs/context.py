@@ -34,6 +34,20 @@ class JobContext:
     blobs: BlobStore
     settings: Settings
 
+    @property
+    def database(self) -> int:
+        """The aero database this job works for (an aero job always has one)."""
+        if self.aero_database_id is None:
+            raise ValueError(f"job {self.job_id} ({self.kind}) names no aero database")
+        return self.aero_database_id
+
+    @property
+    def ensemble(self) -> int:
+        """The ensemble this job works for (a trajectory batch always has one)."""
+        if self.ensemble_id is None:
+            raise ValueError(f"job {self.job_id} ({self.kind}) names no ensemble")
+        return self.ensemble_id
+
     def finish(self, session: Session, result_sha256: str | None = None) -> None:
         """Mark the job done inside the handler's result transaction, or raise LeaseLost."""
         if not jobs.finish(
