@@ -11,8 +11,10 @@ Units are in the column names (SI; angular speeds in rad/s).
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -41,6 +43,11 @@ MEMBER_COLUMNS = ("member_index", "case", *SCALAR_COLUMNS, *VECTOR_COLUMNS, *STA
 _SUFFIX = {3: ("x", "y", "z"), 4: ("w", "x", "y", "z")}
 #: Column suffixes other than the axis names.
 _NAMED_SUFFIX = {"tumbling_alignment": ("max_axis", "mid_axis", "min_axis")}
+
+
+def _is_file_like(target) -> bool:
+    """A writable object (``write`` method) rather than a file name."""
+    return hasattr(target, "write")
 
 
 def _suffixes(name: str) -> tuple:
@@ -182,35 +189,58 @@ class MemberResults:
         meta = {b"fragmodel.stations_m": json.dumps([float(x) for x in self.stations_m]).encode()}
         return table.replace_schema_metadata(meta)
 
-    def to_parquet(self, path) -> Path:
-        """Write a Parquet file (one row per member)."""
+    def to_parquet(self, path) -> Path | BinaryIO:
+        """Write a Parquet file (one row per member).
+
+        ``path``: a file name (returns a :class:`~pathlib.Path`) or a binary file-like object
+        with ``write``, e.g. ``io.BytesIO`` (written at its position, left open, returned).
+        """
         import pyarrow.parquet as pq
 
+        if _is_file_like(path):
+            pq.write_table(self.to_arrow(), path)
+            return path
         path = Path(path)
         pq.write_table(self.to_arrow(), path)
         return path
 
-    def to_csv(self, path) -> Path:
+    def to_csv(self, path) -> Path | BinaryIO:
         """Write a CSV file (one row per member; floats with 17 significant digits, so the
-        values read back are bit-identical)."""
+        values read back are bit-identical).
+
+        ``path``: a file name (returns a :class:`~pathlib.Path`) or a binary file-like object
+        with ``write``, e.g. ``io.BytesIO`` (UTF-8 text written at its position, left open,
+        returned); the bytes are those of the file.
+        """
+        if _is_file_like(path):
+            text = io.TextIOWrapper(path, encoding="utf-8", newline="", write_through=True)
+            try:
+                self._write_csv(text)
+                text.flush()
+            finally:
+                text.detach()  # leave the caller's object open
+            return path
+        path = Path(path)
+        with open(path, "w", newline="") as fh:
+            self._write_csv(fh)
+        return path
+
+    def _write_csv(self, fh) -> None:
         import csv
 
-        path = Path(path)
         flat = self.flat_columns()
         names = list(flat)
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for i in range(len(self)):
-                row = []
-                for k in names:
-                    v = flat[k][i]
-                    if isinstance(v, float | np.floating):
-                        row.append(repr(float(v)))
-                    else:
-                        row.append(v)
-                w.writerow(row)
-        return path
+        w = csv.writer(fh)
+        w.writerow(names)
+        for i in range(len(self)):
+            row = []
+            for k in names:
+                v = flat[k][i]
+                if isinstance(v, float | np.floating):
+                    row.append(repr(float(v)))
+                else:
+                    row.append(v)
+            w.writerow(row)
 
     @classmethod
     def from_arrow(cls, table) -> MemberResults:

@@ -117,3 +117,21 @@ def test_study_default_uses_all_cores_when_the_pool_forks(spec, full, monkeypatc
                          "t", policy)
         assert decisions[0]["workers"] == expect, (method, decisions)
         assert np.array_equal(res.position_m, full["final_position_m"]), method
+
+
+def test_exports_to_memory_are_the_file_bytes(full, tmp_path):
+    """to_csv and to_parquet take a binary file-like object too (the service exports in memory):
+    the bytes are those of the file, written at the buffer's position, the buffer left open."""
+    import io
+
+    res = full.with_case("orientation")
+    buf = io.BytesIO(b"head:")
+    buf.seek(0, io.SEEK_END)
+    assert res.to_csv(buf) is buf and not buf.closed
+    assert buf.getvalue() == b"head:" + res.to_csv(tmp_path / "m.csv").read_bytes()
+    pbuf = io.BytesIO()
+    assert res.to_parquet(pbuf) is pbuf and not pbuf.closed
+    back = MemberResults.from_arrow(pq.read_table(io.BytesIO(pbuf.getvalue())))
+    assert same_columns(back, MemberResults(res.columns, res.stations_m)) == []
+    disk = pq.read_table(res.to_parquet(tmp_path / "m.parquet"))
+    assert pq.read_table(io.BytesIO(pbuf.getvalue())).equals(disk)

@@ -4,7 +4,6 @@ and the members table (``members.parquet``, ``members.csv``)."""
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import sys
@@ -31,30 +30,13 @@ from fragmodel.ensemble.study.summary import (
     _spin_row,
 )
 from fragmodel.ensemble.tumbling import TumblingOptions
+from fragmodel.jsonsafe import to_jsonable
 from fragmodel.report.page import write_study_report
 
 __all__ = ["run_study", "SUMMARY_KEYS"]
 
 #: Top-level keys of summary.json.
 SUMMARY_KEYS = ("fragment", "orientation_study", "spin_study", "size_study", "runtime")
-
-
-def _json_safe(v):
-    """Plain JSON values; NaN and infinities become None (summary.json is strict JSON)."""
-    if isinstance(v, dict):
-        return {str(k): _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return [_json_safe(x) for x in v.tolist()]
-    if isinstance(v, bool | np.bool_):
-        return bool(v)
-    if isinstance(v, int | np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        f = float(v)
-        return f if math.isfinite(f) else None
-    return v
 
 
 def run_study(
@@ -258,5 +240,5 @@ def _compute_study(cfg: StudyConfig, out_dir, workers, progress, say):
         "members": ["members.parquet", "members.csv"],
         "report": "report.html",
     }
-    summary["inputs"] = _json_safe(cfg.raw)
-    return _json_safe(summary), figures, out
+    summary["inputs"] = to_jsonable(cfg.raw)
+    return to_jsonable(summary), figures, out
