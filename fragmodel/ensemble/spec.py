@@ -40,7 +40,7 @@ from fragmodel.ensemble.distributions import Distribution, open_uniform
 
 __all__ = ["EnsembleSpec", "sample_members", "member_rng", "SPEC_VERSION", "ATTITUDES"]
 
-SPEC_VERSION = 1
+SPEC_VERSION = 2  # = fragmodel.schema.SCHEMA_VERSION, the version of to_dict()'s tree
 ATTITUDES = ("uniform", "fixed")
 
 
@@ -181,71 +181,37 @@ class EnsembleSpec:
 
     # ------------------------------------------------------------------ canonical dict
     def to_dict(self) -> dict:
-        """JSON-ready canonical form (without the fragment and aerodynamic table objects).
+        """The canonical ensemble tree, version 2 (:mod:`fragmodel.schema`), without the fragment
+        and the coefficient table objects.
 
-        The catalogue hashes this together with the identities of the fragment and the table
-        and re-creates the spec with :meth:`from_dict`. Analytic aerodynamic models are
-        included (``aero``); a table is recorded as ``{"kind": "table"}`` only.
+        Every field is filled; the catalogue hashes its :func:`fragmodel.schema.canonical_json`
+        together with the identities of the fragment and the table, and re-creates the spec with
+        :meth:`from_dict`. Analytic aerodynamic models are included (``aero``); a table by kind
+        and identity fields only.
         """
-        from fragmodel.ensemble._flightio import aero_to_dict, config_to_dict
+        from fragmodel.schema import ensemble_tree
 
-        return {
-            "version": SPEC_VERSION,
-            "n": self.n,
-            "seed": self.seed,
-            "label": self.label,
-            "initial": {
-                "position_m": [float(v) for v in self.position_m],
-                "velocity_m_s": [float(v) for v in self.velocity_m_s],
-                "quaternion": [float(v) for v in self.quaternion],
-                "omega_body_rad_s": [float(v) for v in self.omega_body_rad_s],
-            },
-            "attitude": self.attitude,
-            "angular_speed_deg_s": None if self.angular_speed_deg_s is None
-            else self.angular_speed_deg_s.to_dict(),
-            "speed_sigma_m_s": self.speed_sigma_m_s,
-            "direction_cone_deg": self.direction_cone_deg,
-            "scale": self.scale.to_dict(),
-            "aero": aero_to_dict(self.aero),
-            "config": config_to_dict(self.config),
-        }
+        return ensemble_tree(self)
 
     @classmethod
     def from_dict(cls, d: dict, fragment, aero=None) -> EnsembleSpec:
-        """Re-create a spec from :meth:`to_dict` output plus the fragment (and table) objects.
+        """Re-create a spec from an ensemble tree (:meth:`to_dict` output, version 2, or a
+        version-1 spec stored before issue 11) plus the fragment (and table) objects.
 
         Parameters
         ----------
-        d : dict from :meth:`to_dict`
+        d : dict, the ensemble tree (decoded by :func:`fragmodel.schema.decode_ensemble`)
         fragment : fragmodel.geometry.Fragment
         aero : CoefficientTable or None
             Required when ``d["aero"]["kind"] == "table"``; analytic models come from ``d``.
-        """
-        from fragmodel.ensemble._flightio import aero_from_dict, config_from_dict
 
-        if not isinstance(d, dict):
-            raise ValueError("ensemble spec must be a dict")
-        if d.get("version") != SPEC_VERSION:
-            raise ValueError(f"ensemble spec version {d.get('version')!r} is not supported "
-                             f"(expected {SPEC_VERSION})")
-        try:
-            ini = d["initial"]
-            if not isinstance(ini, dict):
-                raise ValueError(f"ensemble spec initial: must be a dict, got {type(ini).__name__}")
-            model = aero_from_dict(d["aero"], aero)
-            return cls(
-                fragment=fragment, aero=model, config=config_from_dict(d["config"]),
-                n=d["n"], seed=d["seed"], label=d.get("label", "ensemble"),
-                position_m=ini["position_m"], velocity_m_s=ini["velocity_m_s"],
-                quaternion=ini["quaternion"], omega_body_rad_s=ini["omega_body_rad_s"],
-                attitude=d["attitude"],
-                angular_speed_deg_s=None if d["angular_speed_deg_s"] is None
-                else Distribution.from_dict(d["angular_speed_deg_s"], "angular_speed_deg_s"),
-                speed_sigma_m_s=d["speed_sigma_m_s"], direction_cone_deg=d["direction_cone_deg"],
-                scale=Distribution.from_dict(d["scale"], "scale"),
-            )
-        except KeyError as exc:
-            raise ValueError(f"ensemble spec is missing key {exc.args[0]!r}") from None
+        Raises
+        ------
+        fragmodel.schema.SchemaError (a ValueError) naming the path of the refused field.
+        """
+        from fragmodel.schema import ensemble_spec
+
+        return ensemble_spec(d, fragment, aero)
 
 
 def _check_indices(indices, n: int | None = None) -> np.ndarray:

@@ -34,17 +34,15 @@ Example::
 
 from __future__ import annotations
 
-import difflib
-import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from fragmodel import schema
 from fragmodel.aero.moments import MOMENT_CENTER_RTOL, moments_about_center_of_mass, table_for_fragment
-from fragmodel.flight.api import (
-    STATE_GROUPS,
+from fragmodel.flight import (
     ConstantDrag,
     EnvironmentConfig,
     FlightConfig,
@@ -93,17 +91,24 @@ _OUTPUT_KEYS = ("drift_stations_m", "drift_station_every_m", "drift_station_to_m
 
 
 # ----------------------------------------------------------------------------- helpers
+# Values are checked by the schema codec (fragmodel.schema): one number check, one key check with
+# a did-you-mean, for the TOML tables, the API body and the stored spec alike. These wrappers
+# only turn the codec's tree path into the file's table and key ("[stop] speed_m_s").
 
 def _err(where: str, message: str) -> ValueError:
     return ValueError(f"{where}: {message}")
 
 
+def _in_table(name: str, fn, *args, **kwargs):
+    """Call a codec checker with ``path`` = the key; a SchemaError becomes ``[name] key: ...``."""
+    try:
+        return fn(*args, **kwargs)
+    except schema.SchemaError as exc:
+        raise _err(f"[{name}] {exc.path}" if exc.path else f"[{name}]", exc.problem) from None
+
+
 def _check_keys(section: dict, allowed, name: str) -> None:
-    for key in section:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, list(allowed), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; expected some of {sorted(allowed)}"
-            raise _err(f"[{name}] {key}", f"unknown key{hint}")
+    _in_table(name, schema.check_keys, section, allowed, "")
 
 
 def _table(section, name: str, required: bool = False) -> dict:
@@ -117,43 +122,17 @@ def _table(section, name: str, required: bool = False) -> dict:
 
 
 def _number(section: dict, key: str, name: str, *, default=None, positive=False, nonneg=False,
-            integer=False, required=False):
+            required=False):
     if key not in section:
         if required:
             raise _err(f"[{name}] {key}", "missing")
         return default
-    v = section[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(f"[{name}] {key}", f"must be a finite number, got {v!r}")
-    if integer and (not float(v).is_integer()):
-        raise _err(f"[{name}] {key}", f"must be a whole number, got {v!r}")
-    if positive and not v > 0:
-        raise _err(f"[{name}] {key}", f"must be positive, got {v!r}")
-    if nonneg and v < 0:
-        raise _err(f"[{name}] {key}", f"must be non-negative, got {v!r}")
-    return int(v) if integer else float(v)
+    return _in_table(name, schema.number, section[key], key, gt=0 if positive else None,
+                     ge=0 if nonneg else None)
 
 
 def _bool(section: dict, key: str, name: str, default: bool = False) -> bool:
-    v = section.get(key, default)
-    if not isinstance(v, bool):
-        raise _err(f"[{name}] {key}", f"must be true or false, got {v!r}")
-    return v
-
-
-def _vector(section: dict, key: str, name: str, n: int, *, default=None, required=False) -> np.ndarray | None:
-    if key not in section:
-        if required:
-            raise _err(f"[{name}] {key}", "missing")
-        return None if default is None else np.asarray(default, dtype=float)
-    v = section[key]
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise _err(f"[{name}] {key}", f"must be a list of {n} numbers, got {v!r}") from None
-    if a.shape != (n,) or not np.all(np.isfinite(a)) or any(isinstance(x, bool) for x in np.ravel(v)):
-        raise _err(f"[{name}] {key}", f"must be a list of {n} finite numbers, got {v!r}")
-    return a
+    return _in_table(name, schema.boolean, section.get(key, default), key)
 
 
 def _matrix3(section: dict, key: str, name: str) -> np.ndarray:
@@ -173,6 +152,28 @@ def _wrap(where: str, fn, *args, **kwargs):
         return fn(*args, **kwargs)
     except ValueError as exc:
         raise _err(where, str(exc)) from None
+
+
+def toml_error(exc: schema.SchemaError, top: str = "top level", prefix: str = "") -> ValueError:
+    """A codec error as the TOML file names it: ``[stop] speed_m_s: must be positive (m/s), got -1``;
+    a top-level key of the tree is in table ``[top]``; ``prefix`` ("ensemble.") for a section
+    spelled inside ``[ensemble]``."""
+    loc = schema.toml_location(exc.path, top)
+    if prefix and not loc.startswith(f"[{top}]"):
+        loc = f"[{prefix}{loc[1:]}"
+    return _err(loc, exc.problem)
+
+
+def decode_fly_section(name: str, section, require=()) -> dict:
+    """A fly section (``initial``, ``stop``, ``environment``, ``integrator``, ``output``) through
+    the codec -> its canonical table; errors name the table and the key."""
+    if name in ("initial", "stop"):
+        _table(section, name, required=True)
+    try:
+        return schema.decode_section(name, schema.MISSING if section is None else section, name,
+                                     where=f"[{name}]", require=require)
+    except schema.SchemaError as exc:
+        raise toml_error(exc) from None
 
 
 def _resolve(base_dir: Path | None, path: str, where: str) -> Path:
@@ -288,11 +289,8 @@ def parse_aero_section(section, fragment=None, base_dir: Path | None = None, pro
     """
     name = "aero"
     s = _table(section, name, required=True)
-    method = s.get("method")
-    if method not in AERO_METHODS:
-        close = difflib.get_close_matches(str(method), AERO_METHODS, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise _err("[aero] method", f"must be one of {list(AERO_METHODS)}, got {method!r}{hint}")
+    method = _in_table(name, schema.decode_value, schema.Field("method", "choice", choices=AERO_METHODS),
+                       s.get("method"), "method")
     _check_keys(s, _AERO_KEYS[method], name)
     if method == "none":
         return NoAero()
@@ -356,104 +354,32 @@ def parse_initial_section(section) -> InitialState:
     ``velocity_m_s`` (required, inertial), ``position_m`` (default origin), one of ``attitude =
     "identity"``, ``quaternion = [w, x, y, z]`` (body -> inertial) or ``euler_deg = [yaw, pitch,
     roll]`` (report eq. 2.1, degrees), and ``angular_velocity_body_rad_s`` or
-    ``angular_velocity_body_deg_s`` (body axes, default zero).
+    ``angular_velocity_body_deg_s`` (body axes, default zero). Decoded by the schema codec
+    (``initial`` of the ensemble tree).
     """
-    from fragmodel.frames import matrix_to_quat, rotation_matrix_ypr
-
-    name = "initial"
-    s = _table(section, name, required=True)
-    _check_keys(s, _INITIAL_KEYS, name)
-    velocity = _vector(s, "velocity_m_s", name, 3, required=True)
-    position = _vector(s, "position_m", name, 3, default=(0.0, 0.0, 0.0))
-    given = [k for k in ("attitude", "quaternion", "euler_deg") if k in s]
-    if len(given) > 1:
-        raise _err("[initial]", f"give one of attitude, quaternion, euler_deg (got {given})")
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    if "attitude" in s and s["attitude"] != "identity":
-        raise _err("[initial] attitude", f"must be \"identity\" (or use quaternion / euler_deg), got "
-                                         f"{s['attitude']!r}")
-    if "quaternion" in s:
-        q = _vector(s, "quaternion", name, 4)
-        if np.linalg.norm(q) == 0:
-            raise _err("[initial] quaternion", "must be non-zero")
-    if "euler_deg" in s:
-        yaw, pitch, roll = np.deg2rad(_vector(s, "euler_deg", name, 3))
-        q = matrix_to_quat(rotation_matrix_ypr(yaw, pitch, roll).T)
-    if "angular_velocity_body_rad_s" in s and "angular_velocity_body_deg_s" in s:
-        raise _err("[initial]", "give angular_velocity_body_rad_s or angular_velocity_body_deg_s, not both")
-    omega = _vector(s, "angular_velocity_body_rad_s", name, 3, default=(0.0, 0.0, 0.0))
-    if "angular_velocity_body_deg_s" in s:
-        omega = np.deg2rad(_vector(s, "angular_velocity_body_deg_s", name, 3))
-    return _wrap("[initial]", InitialState, position, velocity, q, omega)
+    c = decode_fly_section("initial", section, require=("velocity_m_s",))
+    return _wrap("[initial]", schema.initial_state, c)
 
 
 def parse_stop_section(section) -> StopConditions:
     """``[stop]`` -> :class:`StopConditions` (``horizontal_speed_m_s``, ``speed_m_s``,
     ``distance_m``, ``ground``, ``time_s``; any combination, at least one)."""
-    name = "stop"
-    s = _table(section, name, required=True)
-    _check_keys(s, _STOP_KEYS, name)
-    kw = {k: _number(s, k, name, positive=True) for k in ("horizontal_speed_m_s", "speed_m_s", "distance_m",
-                                                          "time_s")}
-    kw["ground"] = _bool(s, "ground", name)
-    return _wrap("[stop]", StopConditions, **kw)
+    return _wrap("[stop]", schema.stop_conditions, decode_fly_section("stop", section))
 
 
 def parse_environment_section(section) -> EnvironmentConfig:
     """``[environment]`` -> :class:`EnvironmentConfig` (``atmosphere`` "constant"/"standard",
     ``temperature_k``, ``pressure_pa``, ``gas_constant_j_kg_k``, ``gamma``, ``start_altitude_m``,
     ``gravity``, ``wind_m_s``)."""
-    name = "environment"
-    s = _table(section, name)
-    _check_keys(s, _ENV_KEYS, name)
-    d = EnvironmentConfig()
-    atmosphere = s.get("atmosphere", d.atmosphere)
-    if atmosphere not in ("constant", "standard"):
-        raise _err("[environment] atmosphere", f"must be \"constant\" or \"standard\", got {atmosphere!r}")
-    if atmosphere == "standard":
-        fixed = sorted({"temperature_k", "pressure_pa", "gas_constant_j_kg_k"} & set(s))
-        if fixed:
-            raise _err("[environment]", f"{fixed} apply to atmosphere = \"constant\" only")
-    return _wrap("[environment]", EnvironmentConfig,
-                 atmosphere=atmosphere,
-                 temperature_k=_number(s, "temperature_k", name, default=d.temperature_k, positive=True),
-                 pressure_pa=_number(s, "pressure_pa", name, default=d.pressure_pa, positive=True),
-                 gas_constant_j_kg_k=_number(s, "gas_constant_j_kg_k", name, default=d.gas_constant_j_kg_k,
-                                             positive=True),
-                 gamma=_number(s, "gamma", name, default=d.gamma, positive=True),
-                 start_altitude_m=_number(s, "start_altitude_m", name, default=0.0),
-                 gravity=_bool(s, "gravity", name, d.gravity),
-                 wind_m_s=tuple(_vector(s, "wind_m_s", name, 3, default=(0.0, 0.0, 0.0))))
+    return _wrap("[environment]", schema.environment_config, decode_fly_section("environment", section))
 
 
 def parse_integrator_section(section) -> IntegratorConfig:
     """``[integrator]`` -> :class:`IntegratorConfig` (``method`` "rk4"/"adaptive", ``dt_s``,
     ``rtol``, ``atol`` (a number or a table with keys position_m, velocity_m_s, quaternion,
-    omega_rad_s), ``dt_max_s``, ``dt_first_s``, ``max_steps``)."""
-    name = "integrator"
-    s = _table(section, name)
-    _check_keys(s, _INTEGRATOR_KEYS, name)
-    d = IntegratorConfig()
-    method = s.get("method", d.method)
-    if method not in ("rk4", "adaptive"):
-        raise _err("[integrator] method", f"must be \"rk4\" or \"adaptive\", got {method!r}")
-    tol = {}
-    for key in ("rtol", "atol"):
-        if key not in s:
-            continue
-        v = s[key]
-        if isinstance(v, dict):
-            _check_keys(v, tuple(STATE_GROUPS), f"integrator.{key}")
-            tol[key] = {g: _number(v, g, f"integrator.{key}", positive=True, required=True)
-                        for g in STATE_GROUPS}
-        else:
-            tol[key] = _number(s, key, name, positive=True)
-    return _wrap("[integrator]", IntegratorConfig, method=method,
-                 dt_s=_number(s, "dt_s", name, default=d.dt_s, positive=True),
-                 dt_max_s=_number(s, "dt_max_s", name, default=d.dt_max_s, positive=True),
-                 dt_first_s=_number(s, "dt_first_s", name, positive=True),
-                 max_steps=_number(s, "max_steps", name, default=d.max_steps, positive=True, integer=True),
-                 **tol)
+    omega_rad_s), ``dt_max_s``, ``dt_first_s``, ``max_steps``, and the table ``[integrator.control]``
+    of :class:`StepControl`)."""
+    return _wrap("[integrator]", schema.integrator_config, decode_fly_section("integrator", section))
 
 
 def parse_output_section(section) -> dict:
@@ -463,26 +389,8 @@ def parse_output_section(section) -> dict:
     (stations every so many metres up to a distance, as the report's every 20 m); ``history_every``
     (record every k-th step; 0 = none).
     """
-    name = "output"
-    s = _table(section, name)
-    _check_keys(s, _OUTPUT_KEYS, name)
-    stations: tuple = ()
-    if "drift_stations_m" in s:
-        if "drift_station_every_m" in s:
-            raise _err("[output]", "give drift_stations_m or drift_station_every_m, not both")
-        v = s["drift_stations_m"]
-        if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                              for x in v):
-            raise _err("[output] drift_stations_m", f"must be a list of numbers (m), got {v!r}")
-        stations = tuple(float(x) for x in v)
-    elif "drift_station_every_m" in s:
-        every = _number(s, "drift_station_every_m", name, positive=True)
-        to = _number(s, "drift_station_to_m", name, positive=True, required=True)
-        stations = tuple(float(x) for x in every * np.arange(1, int(math.floor(to / every + 1e-9)) + 1))
-    elif "drift_station_to_m" in s:
-        raise _err("[output] drift_station_to_m", "needs drift_station_every_m")
-    history = _number(s, "history_every", name, default=0, nonneg=True, integer=True)
-    return {"drift_stations_m": stations, "history_every": history}
+    c = decode_fly_section("output", section)
+    return {"drift_stations_m": tuple(c["drift_stations_m"]), "history_every": c["history_every"]}
 
 
 # ----------------------------------------------------------------------------- the whole file

@@ -134,22 +134,23 @@ def test_distribution_dicts():
 
 
 @pytest.mark.parametrize("path, value, field", [
-    (("config", "history_every"), "x", "config.history_every"),
-    (("config", "history_every"), 2.5, "config.history_every"),
-    (("config", "rate_damping"), "false", "config.rate_damping"),
-    (("config", "drift_stations_m"), "20", "config.drift_stations_m"),
-    (("config", "drift_stations_m"), [30.0, 20.0], "config"),
-    (("config", "integrator", "dt_s"), "fast", "config.integrator"),
-    (("config", "integrator", "method"), "euler", "config.integrator"),
-    (("config", "integrator", "bogus"), 1, "config.integrator: unknown key"),
-    (("config", "integrator", "control", "safety_factor"), 0.9, "config.integrator.control"),
-    (("config", "environment", "wind_m_s"), [1.0], "config.environment.wind_m_s"),
-    (("config", "environment", "atmosphere"), "mars", "config.environment"),
-    (("config", "stops", "distance_m"), -1.0, "config.stops"),
-    (("config", "stops", "speed_kmh"), 1.0, "config.stops: unknown key"),
-    (("config", "stops"), [], "config.stops"),
-    (("aero", "cd"), "high", "aero"),
-    (("initial", "velocity_m_s"), ["a", "b", "c"], "velocity_m_s"),
+    (("output", "history_every"), "x", "output.history_every"),
+    (("output", "history_every"), 2.5, "output.history_every"),
+    (("aero", "rate_damping"), "false", "aero.rate_damping"),
+    (("output", "drift_stations_m"), "20", "output.drift_stations_m"),
+    (("output", "drift_stations_m"), [30.0, 20.0], "output.drift_stations_m"),
+    (("integrator", "dt_s"), "fast", "integrator.dt_s"),
+    (("integrator", "method"), "euler", "integrator.method"),
+    (("integrator", "bogus"), 1, "integrator.bogus: unknown key"),
+    (("integrator", "control", "safety_factor"), 0.9, "integrator.control.safety_factor: unknown key; "
+                                                      "did you mean"),
+    (("environment", "wind_m_s"), [1.0], "environment.wind_m_s"),
+    (("environment", "atmosphere"), "mars", "environment.atmosphere"),
+    (("stop", "distance_m"), -1.0, "stop.distance_m"),
+    (("stop", "speed_kmh"), 1.0, "stop.speed_kmh: unknown key"),
+    (("stop",), [], "stop"),
+    (("aero", "cd"), "high", "aero.cd"),
+    (("initial", "velocity_m_s"), ["a", "b", "c"], "initial.velocity_m_s[0]"),
     (("speed_sigma_m_s",), "wide", "speed_sigma_m_s"),
     (("direction_cone_deg",), None, "direction_cone_deg"),
 ])
@@ -170,7 +171,7 @@ def test_from_dict_errors_name_the_field(fragment, path, value, field):
 def test_from_dict_accepts_whole_number_floats_and_round_trips(fragment):
     cfg = FlightConfig(stops=StopConditions(time_s=1.0), history_every=5, rate_damping=False)
     d = EnsembleSpec(fragment, NoAero(), cfg, n=3, seed=0).to_dict()
-    d["config"]["history_every"] = 5.0  # JSON clients may send a float
+    d["output"]["history_every"] = 5.0  # JSON clients may send a float
     back = EnsembleSpec.from_dict(d, fragment)
     assert back.config.history_every == 5 and isinstance(back.config.history_every, int)
     assert back.config.rate_damping is False
