@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 from services.api.common import Id
 from services.catalog.auth import service as auth
 from services.catalog.blobs.store import BlobStore
+from services.catalog.db import committing
 from services.catalog.ensembles import creation as ensembles
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.fragments import service as fragments
@@ -37,15 +38,8 @@ def get_session(request: Request) -> Iterator[Session]:
     write not yet committed: a GET right after could answer 404, and a failed commit was
     invisible to the client.
     """
-    session = request.app.state.sessions()
-    try:
+    with committing(request.app.state.sessions()) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 def get_blobs(request: Request) -> BlobStore:

@@ -12,7 +12,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 
-from sqlalchemy import DateTime, Engine, MetaData, create_engine, event, select
+from sqlalchemy import DateTime, Engine, Insert, MetaData, create_engine, event, select
+from sqlalchemy.dialects.postgresql import insert as pg_insert
+from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
 from sqlalchemy.types import TypeDecorator
@@ -153,9 +155,11 @@ def session_factory(url: str) -> sessionmaker[Session]:
 
 
 @contextmanager
-def session_scope(url: str) -> Iterator[Session]:
-    """A session that commits on success and rolls back on error."""
-    session = session_factory(url)()
+def committing(session: Session) -> Iterator[Session]:
+    """Hand out ``session``; commit it when the block ends, roll it back on any error (re-raised,
+    ``BaseException`` included: a cancelled request or a closed generator commits nothing) and
+    close it in every case. The one transaction block of :func:`session_scope` and of the API's
+    per-request session (``services.api.deps.get_session``)."""
     try:
         yield session
         session.commit()
@@ -164,6 +168,22 @@ def session_scope(url: str) -> Iterator[Session]:
         raise
     finally:
         session.close()
+
+
+@contextmanager
+def session_scope(url: str) -> Iterator[Session]:
+    """A session that commits on success and rolls back on error (:func:`committing`)."""
+    with committing(session_factory(url)()) as session:
+        yield session
+
+
+def insert_or_skip(session: Session, model, *, index_elements: list[str]) -> Insert:
+    """``INSERT INTO model ... ON CONFLICT (index_elements) DO NOTHING`` in the session's dialect
+    (PostgreSQL's or SQLite's ``insert``; the generic one has no ``on_conflict_do_nothing``).
+    Add ``.values(...)`` / ``.returning(...)`` as usual; a conflicting row is skipped and not
+    returned."""
+    insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
+    return insert(model).on_conflict_do_nothing(index_elements=index_elements)
 
 
 def add_unless_hashed(session: Session, row, model):

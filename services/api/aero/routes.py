@@ -15,7 +15,7 @@ from services.api.aero.schemas import (
     AeroDatabasesPublic,
     CoefficientsPublic,
 )
-from services.api.common import Id, Limit, Offset
+from services.api.common import Id, Limit, Offset, queued
 from services.api.deps import (
     BlobsDep,
     FragmentDep,
@@ -79,13 +79,6 @@ def _optional_positive(form, key: str) -> float | None:
     return value
 
 
-def submit_after_commit(session, background: BackgroundTasks, runner, job_ids: list[int]) -> None:
-    """Commit now, then hand the jobs to the runner (never enqueue work the database may not keep)."""
-    session.commit()
-    if job_ids:  # one publish (and one submitted_at update) for the whole batch
-        background.add_task(runner.submit, list(job_ids))
-
-
 @router.post(
     "/aero-databases",
     status_code=202,
@@ -123,11 +116,16 @@ def create_aero_database(
         chunk_directions=settings.aero_chunk_directions,
         max_points=settings.max_table_points,
     )
-    submit_after_commit(session, background, runner, job_ids)
-    out = AeroDatabasePublic.of(row)
-    response.status_code = 202 if created else 200
-    response.headers["Location"] = out.url
-    return out
+    return queued(
+        AeroDatabasePublic.of,
+        row,
+        response,
+        session=session,
+        background=background,
+        runner=runner,
+        job_ids=job_ids,
+        created=created,
+    )
 
 
 @router.post(

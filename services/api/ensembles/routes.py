@@ -9,8 +9,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, BackgroundTasks, Query, Response
 
-from services.api.aero.routes import submit_after_commit
-from services.api.common import MAX_ID, Id, Limit, MemberIndex, Offset
+from services.api.common import MAX_ID, Id, Limit, MemberIndex, Offset, queued
 from services.api.deps import (
     BlobsDep,
     EnsembleDep,
@@ -80,11 +79,16 @@ def create_ensemble(
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
     )
-    submit_after_commit(session, background, runner, job_ids)
-    out = EnsemblePublic.of(row)
-    response.status_code = 202 if created else 200
-    response.headers["Location"] = out.url
-    return out
+    return queued(
+        EnsemblePublic.of,
+        row,
+        response,
+        session=session,
+        background=background,
+        runner=runner,
+        job_ids=job_ids,
+        created=created,
+    )
 
 
 @router.get("/ensembles", response_model=EnsemblesPublic)
@@ -143,10 +147,15 @@ def extend_ensemble(
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
     )
-    submit_after_commit(session, background, runner, job_ids)
-    out = EnsemblePublic.of(row)
-    response.headers["Location"] = out.url
-    return out
+    return queued(
+        EnsemblePublic.of,
+        row,
+        response,
+        session=session,
+        background=background,
+        runner=runner,
+        job_ids=job_ids,
+    )
 
 
 @router.get(

@@ -13,11 +13,9 @@ from datetime import datetime
 
 import numpy as np
 from sqlalchemy import select, update
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from services.catalog.db import utcnow
+from services.catalog.db import insert_or_skip, utcnow
 from services.catalog.ensembles.members import INSERT_ROWS, _member_rows
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.ensembles.spec import _science
@@ -82,15 +80,12 @@ def run_batch(ctx: JobContext) -> list[int]:
         # the whole insert ran under FOR UPDATE: one ensemble landed at most ~1,700 members/s
         # however many workers flew it (docs/benchmarks.md, the fleet).
         values = _member_rows(ctx.ensemble_id, results, shas)
-        insert = pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
         # One statement shape for every batch (executemany; SQLAlchemy's insertmanyvalues sends
         # multi-row INSERTs of INSERT_ROWS rows and caches the compiled form: compiling a fresh
         # VALUES list per batch cost ~35 ms a job). Conflicting rows are skipped and not returned.
-        stmt = (
-            insert(TrajectoryMember)
-            .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
-            .returning(TrajectoryMember.member_index)
-        )
+        stmt = insert_or_skip(
+            session, TrajectoryMember, index_elements=["ensemble_id", "member_index"]
+        ).returning(TrajectoryMember.member_index)
         inserted = []
         for k in range(0, len(values), INSERT_ROWS):
             inserted += session.execute(stmt, values[k : k + INSERT_ROWS]).all()

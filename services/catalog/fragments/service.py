@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 from sqlalchemy import asc, desc, func, select
-from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from services.catalog.blobs.store import BlobStore
+from services.catalog.db import add_unless_hashed
 from services.catalog.errors import Conflict, Invalid, NotFound
 from services.catalog.fragments.models import Fragment, FragmentTag
 from services.catalog.hashing import input_hash
@@ -131,21 +131,17 @@ def _existing(session: Session, digest: str) -> Fragment | None:
 
 
 def _insert(session: Session, fragment: Fragment, tags: list[str]) -> tuple[Fragment, bool]:
-    """Insert (in a savepoint) or return the row a concurrent identical submission created."""
-    try:
-        with session.begin_nested():
-            session.add(fragment)
-            session.flush()
-            for t in tags:
-                session.add(FragmentTag(fragment_id=fragment.id, tag=t))
-            session.flush()
-    except IntegrityError:
-        existing = _existing(session, fragment.input_hash)
-        if existing is None:
-            raise
-        return existing, False
-    session.refresh(fragment)
-    return fragment, True
+    """Insert the fragment and its tags, or return the row a concurrent identical submission
+    created (:func:`services.catalog.db.add_unless_hashed`: the unique input hash decides, in a
+    savepoint). The tags (already distinct, :func:`_check_tags`) go in only with a new row."""
+    row, created = add_unless_hashed(session, fragment, Fragment)
+    if not created:
+        return row, False
+    for t in tags:
+        session.add(FragmentTag(fragment_id=row.id, tag=t))
+    session.flush()
+    session.refresh(row)
+    return row, True
 
 
 def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) -> tuple[Fragment, bool]:

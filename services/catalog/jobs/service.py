@@ -32,11 +32,9 @@ from datetime import datetime, timedelta
 from typing import Any, cast
 
 from sqlalchemy import CursorResult, Result, func, or_, select, text, update
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
-from services.catalog.db import utcnow
+from services.catalog.db import insert_or_skip, utcnow
 from services.catalog.jobs.models import JOB_KINDS, Job
 
 log = logging.getLogger("fragcat.jobs")
@@ -129,10 +127,6 @@ def _db_now(session: Session) -> datetime:
     return utcnow()
 
 
-def _insert(session: Session):
-    return pg_insert if session.get_bind().dialect.name == "postgresql" else sqlite_insert
-
-
 def enqueue(
     *,
     session: Session,
@@ -153,7 +147,7 @@ def enqueue(
     """
     queue_for(kind)
     stmt = (
-        _insert(session)(Job)
+        insert_or_skip(session, Job, index_elements=["input_hash"])
         .values(
             kind=kind,
             input_hash=input_hash,
@@ -164,7 +158,6 @@ def enqueue(
             ensemble_id=ensemble_id,
             submitted_at=_now(session),
         )
-        .on_conflict_do_nothing(index_elements=["input_hash"])
         .returning(Job.id)
     )
     job_id = session.scalar(stmt)
