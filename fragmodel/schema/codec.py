@@ -73,7 +73,16 @@ def is_number(v) -> bool:
         ok = isinstance(v, int | float | np.integer | np.floating)
     except ImportError:  # pragma: no cover - numpy is a dependency
         ok = isinstance(v, int | float)
-    return ok and math.isfinite(v)
+    try:
+        return ok and math.isfinite(v)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+def _is_int(v) -> bool:
+    import numpy as np
+
+    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
 
 
 def _unit(f: Field) -> str:
@@ -98,12 +107,12 @@ def _scalar(f: Field, v, path: str, where: str):
             raise SchemaError(path, f"must be one of {list(f.choices)}, got {v!r}{hint}", where)
         return v
     if f.type in ("number", "integer"):
-        if not is_number(v):
+        if not (is_number(v) or (f.type == "integer" and _is_int(v))):
             raise SchemaError(path, f"must be {'a finite number' if f.type == 'number' else 'a whole number'}"
                                     f"{_unit(f)}{' or null' if f.nullable else ''}, got {v!r}", where)
         given = v
         if f.type == "integer":
-            if not float(v).is_integer():
+            if not _is_int(v) and not float(v).is_integer():
                 raise SchemaError(path, f"must be a whole number, got {v!r}", where)
             v = int(v)
         else:
