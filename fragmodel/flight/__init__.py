@@ -2,27 +2,27 @@
 
 Public API: :class:`Body`, the aerodynamic models (a :class:`fragmodel.aero.table.CoefficientTable`,
 :class:`ConstantDrag`, :class:`NoAero`), :class:`FlightConfig` with its parts, :class:`InitialState`,
-:func:`fly` and :func:`fly_batch`. Compiled kernels live in :mod:`fragmodel.flight.kernels`.
+:func:`fly` and :func:`fly_batch`.
+
+Modules: ``body`` (Body), ``config`` (FlightConfig and its parts), ``results`` (FlightResult,
+BatchResult), ``batch`` (fly, fly_batch), ``pool`` (worker pools, progress bar), ``marshal``
+(kernel inputs, chunk runners), ``kernels`` and ``lanes`` (compiled), ``state`` (state layout),
+``toml`` (the TOML sections), ``onedof`` (Appendix C), ``reference`` (pure-Python cross-check).
+The analytic models live in :mod:`fragmodel.aero.analytic`.
 """
 
-from fragmodel.flight.api import (
-    HISTORY_COLUMNS,
-    STATE_GROUPS,
-    BatchResult,
-    Body,
-    ConstantDrag,
+from fragmodel.aero.analytic import ConstantDrag, LinearCoefficients, NoAero
+from fragmodel.flight.batch import fly, fly_batch
+from fragmodel.flight.body import Body
+from fragmodel.flight.config import (
     EnvironmentConfig,
     FlightConfig,
-    FlightResult,
     IntegratorConfig,
-    LinearCoefficients,
-    NoAero,
     StepControl,
     StopConditions,
-    fly,
-    fly_batch,
 )
-from fragmodel.flight.state import STATE_SIZE, STOP_REASONS, InitialState
+from fragmodel.flight.results import HISTORY_COLUMNS, BatchResult, FlightResult
+from fragmodel.flight.state import STATE_GROUPS, STATE_SIZE, STOP_REASONS, InitialState
 
 __all__ = [
     "Body",

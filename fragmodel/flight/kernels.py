@@ -1,7 +1,10 @@
 """Compiled (numba) kernels: equations of motion, RK4 and Dormand-Prince 5(4), events.
 
-Unit-free SI kernels on plain arrays; :mod:`fragmodel.flight.api` checks inputs and builds the
-arrays. Everything that happens per step happens here, with no Python call per step.
+Unit-free SI kernels on plain arrays; :mod:`fragmodel.flight.marshal` builds the arrays from the
+checked inputs and hands them over grouped by name (the ``NamedTuple`` s below: :class:`Members`,
+:class:`Aero`, :class:`Environment`, :class:`Integration`, and the per-member work arrays
+:class:`MemberState`), which the kernels unpack by name in one place. Everything that happens per
+step happens here, with no Python call per step.
 
 Equations (report eq. 3.9-3.11 and 3.16-3.17, attitude as a quaternion, see ``state.py``)::
 
@@ -28,6 +31,7 @@ integrator's own error.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -94,6 +98,76 @@ INT_SIZE = 11
 
 # Station output columns.
 ST_DRIFT, ST_SPEED, ST_OMEGA, ST_TIME = 0, 1, 2, 3
+
+
+# ----------------------------------------------------------------------------- kernel inputs
+# Grouped arrays passed to run_batch and lanes.run_lanes (numba types them as named tuples; the
+# kernels read the fields by name). Built by fragmodel.flight.marshal only.
+
+class Members(NamedTuple):
+    """Per-member inputs of n members (a length factor s already applied)."""
+
+    mass: np.ndarray  # (n,) kg
+    inertia: np.ndarray  # (n, 3, 3) kg m^2, body axes
+    inv_inertia: np.ndarray  # (n, 3, 3) 1/(kg m^2)
+    area: np.ndarray  # (n,) reference area, m^2
+    length: np.ndarray  # (n,) reference length, m
+
+
+class Aero(NamedTuple):
+    """The aerodynamic model: kind AERO_*, constant drag coefficient, and the table grid of
+    :func:`fragmodel.aero.interp.interp_coefficients` (a dummy one for the analytic kinds;
+    AERO_LINEAR keeps ``[A | B]`` in ``coef[0, 0]``)."""
+
+    kind: int
+    cd: float
+    coef: np.ndarray  # (nm, na, nb, nc), nc = 6 or 24 (with rate derivatives)
+    mach_grid: np.ndarray  # (nm,)
+    alpha0: float  # rad
+    dalpha: float  # rad
+    beta0: float  # rad
+    dbeta: float  # rad
+    use_damping: bool
+
+
+class Environment(NamedTuple):
+    """Start altitude, gravity, wind (``env``, ENV_*) and the atmosphere's arrays
+    (:func:`fragmodel.atmosphere.atmosphere_arrays`)."""
+
+    env: np.ndarray  # (ENV_SIZE,)
+    atm_params: np.ndarray
+    atm_layers: np.ndarray
+
+
+class Integration(NamedTuple):
+    """Integrator constants (INT_*), per-state tolerances, stop values (STOPV_*), drift stations
+    and the history stride (0 = none)."""
+
+    integ: np.ndarray  # (INT_SIZE,)
+    rtol: np.ndarray  # (13,)
+    atol: np.ndarray  # (13,)
+    stops: np.ndarray  # (STOPV_SIZE,)
+    stations: np.ndarray  # (k,) m, increasing
+    hist_every: int
+
+
+class MemberState(NamedTuple):
+    """Per-member state and outputs, in/out (n members; see :func:`run_batch`)."""
+
+    y: np.ndarray  # (n, 13) current state
+    t: np.ndarray  # (n,) s
+    f: np.ndarray  # (n, 13) derivative at y
+    hcur: np.ndarray  # (n,) next adaptive step, s (<= 0: choose)
+    err_old: np.ndarray  # (n,) last accepted error norm (start 1e-4)
+    steps: np.ndarray  # (n,) int64
+    rejected: np.ndarray  # (n,) int64
+    status: np.ndarray  # (n,) int64 stop reason code
+    fresh: np.ndarray  # (n,) int64, 1 before the first call
+    next_station: np.ndarray  # (n,) int64
+    clamps: np.ndarray  # (n,) int64 Mach clamp count
+    st_out: np.ndarray  # (n, k, 4) station outputs ST_*
+    hist: np.ndarray  # (n, cap, 14) history buffer (scalar kernel)
+    hist_count: np.ndarray  # (n,) int64 rows used in hist
 
 # Dormand-Prince 5(4) tableau (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table 5.2).
 _C2, _C3, _C4, _C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -342,21 +416,50 @@ def _rms_error(y0, y1, err, rtol, atol):
 
 
 @nb.njit(**_KERNEL)
-def run_batch(y, t, f, hcur, err_old, steps, rejected, status, fresh, next_station, clamps,
-              mass, inertia, inv_inertia, area, length,
-              aero_kind, cd, coef, mach_grid, alpha0, dalpha, beta0, dbeta, use_damping,
-              env, atm_params, atm_layers, stops, stations, st_out,
-              integ, rtol, atol, hist, hist_count, hist_every):
-    """Integrate every member whose ``status`` is RUNNING until it stops (or, with a history,
-    until its history buffer is full: then it stays RUNNING and can be resumed).
+def run_batch(state, members, aero, environment, integration):
+    """Integrate every member whose ``state.status`` is RUNNING until it stops (or, with a
+    history, until its history buffer is full: then it stays RUNNING and can be resumed).
 
-    Per-member arrays (n members): ``y (n, 13)`` current state (in/out), ``t (n,)``, ``f (n, 13)``
-    derivative at ``y``, ``hcur (n,)`` next step size and ``err_old (n,)`` last accepted error
-    norm (adaptive; start with 1e-4), ``steps, rejected (n,)``,
-    ``status (n,)`` stop reason code, ``fresh (n,)`` 1 before the first call, ``next_station
-    (n,)``, ``clamps (n,)`` Mach clamp count, ``mass (n,)``, ``inertia, inv_inertia (n, 3, 3)``,
-    ``area, length (n,)``, ``st_out (n, k, 4)``, ``hist (n, cap, 14)``, ``hist_count (n,)``.
+    ``state`` : :class:`MemberState` (in/out), ``members`` : :class:`Members`, ``aero`` :
+    :class:`Aero`, ``environment`` : :class:`Environment`, ``integration`` : :class:`Integration`.
     """
+    y = state.y
+    t = state.t
+    f = state.f
+    hcur = state.hcur
+    err_old = state.err_old
+    steps = state.steps
+    rejected = state.rejected
+    status = state.status
+    fresh = state.fresh
+    next_station = state.next_station
+    clamps = state.clamps
+    st_out = state.st_out
+    hist = state.hist
+    hist_count = state.hist_count
+    mass = members.mass
+    inertia = members.inertia
+    inv_inertia = members.inv_inertia
+    area = members.area
+    length = members.length
+    aero_kind = aero.kind
+    cd = aero.cd
+    coef = aero.coef
+    mach_grid = aero.mach_grid
+    alpha0 = aero.alpha0
+    dalpha = aero.dalpha
+    beta0 = aero.beta0
+    dbeta = aero.dbeta
+    use_damping = aero.use_damping
+    env = environment.env
+    atm_params = environment.atm_params
+    atm_layers = environment.atm_layers
+    integ = integration.integ
+    rtol = integration.rtol
+    atol = integration.atol
+    stops = integration.stops
+    stations = integration.stations
+    hist_every = integration.hist_every
     n = y.shape[0]
     nst = stations.shape[0]
     ncoef = coef.shape[3]

@@ -150,16 +150,16 @@ IS_BASE, IS_IM, IS_CLAMP = 0, 1, 2
 NIS = 3
 
 
-def lane_support(config, aero_arrays) -> str | None:
+def lane_support(config, aero) -> str | None:
     """None when the batch can be flown in lanes, else the reason it cannot (a sentence).
 
-    ``config`` is a :class:`fragmodel.flight.FlightConfig`, ``aero_arrays`` the tuple of
-    ``fragmodel.flight.api._aero_arrays``.
+    ``config`` is a :class:`fragmodel.flight.FlightConfig`, ``aero`` the model's
+    :class:`fragmodel.flight.kernels.Aero` arrays (:func:`fragmodel.flight.marshal.aero_arrays`).
     """
     if config.integrator.method != "rk4":
         return (f"integrator method {config.integrator.method!r} is not laned (per-member adaptive "
                 "steps and rejections); the scalar kernel flies it")
-    kind, coef, a0, da = aero_arrays[0], aero_arrays[2], aero_arrays[4], aero_arrays[5]
+    kind, coef, a0, da = aero.kind, aero.coef, aero.alpha0, aero.dalpha
     if kind == K.AERO_TABLE:
         na = coef.shape[1]
         lo = math.floor((-math.pi - a0) / da)
@@ -663,22 +663,49 @@ def _hist_add(H, k, i, t, y):
 # ----------------------------------------------------------------------------- driver
 
 @nb.njit(**_DRIVER)
-def run_lanes(y, t, f, steps, status, next_station, clamps, mass, inertia, inv_inertia, area, length,
-              aero_kind, cd, coef, coefp, mach_grid, alpha0, dalpha, beta0, dbeta, use_damping,
-              env, atm_params, atm_layers, stops, stations, st_out, integ, lanes, hist_every):
+def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     """Integrate every member (all start fresh, RK4 only) in ``lanes`` lanes until it stops.
 
-    Per-member arrays as in :func:`fragmodel.flight.kernels.run_batch` (``y`` in: initial states,
-    out: final states; ``t, f, steps, status, next_station, clamps, st_out`` out; ``mass,
-    inertia, inv_inertia, area, length`` in). ``coef`` is the table as the scalar kernel takes it
-    (used for a member's first and last derivative, which are the scalar kernel's own),
-    ``coefp`` its padded flat copy (:func:`pad_table`).
+    The grouped inputs of :func:`fragmodel.flight.kernels.run_batch` (``state.y`` in: initial
+    states, out: final states; ``t, f, steps, status, next_station, clamps, st_out`` out; the
+    state's adaptive and history fields are not used). ``aero.coef`` is the table as the scalar
+    kernel takes it (used for a member's first and last derivative, which are the scalar
+    kernel's own), ``coefp`` its padded flat copy (:func:`pad_table`).
 
     History (``hist_every > 0``): the scalar kernel's points (the start, every ``hist_every``-th
     step, the stop) as rows ``[member, time, state (13)]`` of one buffer grown as needed, rows
     of a member in time order. Returns ``(lane_steps, rows, buffer)``: the lane-steps computed
     (active lanes only) and the first ``rows`` rows of the buffer.
     """
+    y = state.y
+    t = state.t
+    f = state.f
+    steps = state.steps
+    status = state.status
+    next_station = state.next_station
+    clamps = state.clamps
+    st_out = state.st_out
+    mass = members.mass
+    inertia = members.inertia
+    inv_inertia = members.inv_inertia
+    area = members.area
+    length = members.length
+    aero_kind = aero.kind
+    cd = aero.cd
+    coef = aero.coef
+    mach_grid = aero.mach_grid
+    alpha0 = aero.alpha0
+    dalpha = aero.dalpha
+    beta0 = aero.beta0
+    dbeta = aero.dbeta
+    use_damping = aero.use_damping
+    env = environment.env
+    atm_params = environment.atm_params
+    atm_layers = environment.atm_layers
+    integ = integration.integ
+    stops = integration.stops
+    stations = integration.stations
+    hist_every = integration.hist_every
     n = y.shape[0]
     nst = stations.shape[0]
     theta_tol = integ[K.INT_THETA_TOL]

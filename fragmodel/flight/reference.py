@@ -11,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from fragmodel.aero.analytic import ConstantDrag, LinearCoefficients, NoAero
 from fragmodel.aero.table import CoefficientTable
 from fragmodel.atmosphere import us1976
-from fragmodel.flight.api import Body, ConstantDrag, FlightConfig, LinearCoefficients, NoAero
+from fragmodel.flight.body import Body
+from fragmodel.flight.config import FlightConfig
 from fragmodel.flight.kernels import GRAVITY_M_S2
 from fragmodel.flight.state import OMEGA, POSITION, QUATERNION, VELOCITY
 from fragmodel.frames import quat_multiply, quat_to_matrix

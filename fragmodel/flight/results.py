@@ -222,8 +222,8 @@ class BatchResult:
             raise ValueError(f"BatchResult.slice(a, b) needs integers 0 <= a <= b <= {n}, got ({a!r}, {b!r})")
         a, b = int(a), int(b)
         arrays = {k: np.asarray(getattr(self, k))[a:b].copy() for k in self.member_fields()}
-        return type(self)(**arrays, stations_m=np.asarray(self.stations_m).copy(),
-                          histories=None if self.histories is None else [h.copy() for h in self.histories[a:b]],
+        histories = None if self.histories is None else [h.copy() for h in self.histories[a:b]]
+        return type(self)(**arrays, stations_m=np.asarray(self.stations_m).copy(), histories=histories,
                           kernel=self.kernel, kernel_note=self.kernel_note, parallel=self.parallel)
 
     def to_dict(self) -> dict:

@@ -209,27 +209,27 @@ def test_process_pool_is_reused_and_replaced_when_broken(fragment_body):
     import os
     import signal
 
-    from fragmodel.flight import api
+    from fragmodel.flight import pool as flight_pool
 
     y = _states(8)
     cfg = FlightConfig(stops=STOP)
     ref = fly_batch(fragment_body, linear_field(), y, cfg, workers=1)
-    api.shutdown_pool()
+    flight_pool.shutdown_pool()
     # explicitly the process pool: with parallel=None a caller that already runs threads (any
     # test process after the service tests) flies on threads instead of spawning a pool
     first = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
-    pool = api._POOL["pool"]
+    pool = flight_pool._POOL["pool"]
     second = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
-    assert api._POOL["pool"] is pool, "the second parallel call reuses the pool"
+    assert flight_pool._POOL["pool"] is pool, "the second parallel call reuses the pool"
     for res in (first, second):
         np.testing.assert_array_equal(res.position_m, ref.position_m)
     victim = next(iter(pool._processes))
     os.kill(victim, signal.SIGKILL)
     third = fly_batch(fragment_body, linear_field(), y, cfg, workers=2, parallel="processes")
     np.testing.assert_array_equal(third.position_m, ref.position_m)
-    assert api._POOL["pool"] is not pool, "a broken pool is replaced"
-    api.shutdown_pool()
-    assert "pool" not in api._POOL
+    assert flight_pool._POOL["pool"] is not pool, "a broken pool is replaced"
+    flight_pool.shutdown_pool()
+    assert "pool" not in flight_pool._POOL
 
 
 def test_a_caller_owned_progress_bar_is_advanced_and_left_open(fragment_body):

@@ -17,7 +17,7 @@ from fragmodel.flight import (
     fly,
 )
 from fragmodel.flight import kernels as K
-from fragmodel.flight.api import _prepare
+from fragmodel.flight.marshal import prepare
 from fragmodel.flight.reference import python_rhs
 from fragmodel.frames import matrix_to_quat, quat_multiply, random_quaternions, random_rotation_matrices
 
@@ -86,13 +86,13 @@ def test_rotated_body_resampled_table_same_trajectory():
 
 
 def _kernel_rhs(body, aero, config, y):
-    common, pm = _prepare(body, aero, config, 1, None)
+    inputs = prepare(body, aero, config, 1, None)
+    m, a, e = inputs.members, inputs.aero, inputs.environment
     out = np.zeros(13)
-    cbuf = np.zeros(common["coef"].shape[3])
-    K.derivatives(y, out, pm["mass"][0], pm["inertia"][0], pm["inv_inertia"][0], pm["area"][0],
-                  pm["length"][0], common["aero_kind"], common["cd"], common["coef"], common["mach_grid"],
-                  common["alpha0"], common["dalpha"], common["beta0"], common["dbeta"], common["use_damping"],
-                  cbuf, common["env"], common["atm_params"], common["atm_layers"])
+    cbuf = np.zeros(a.coef.shape[3])
+    K.derivatives(y, out, m.mass[0], m.inertia[0], m.inv_inertia[0], m.area[0], m.length[0], a.kind, a.cd,
+                  a.coef, a.mach_grid, a.alpha0, a.dalpha, a.beta0, a.dbeta, a.use_damping, cbuf, e.env,
+                  e.atm_params, e.atm_layers)
     return out
 
 

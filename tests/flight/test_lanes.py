@@ -253,8 +253,11 @@ def test_lane_support_refuses_a_table_whose_alpha_grid_the_two_selects_cannot_wr
     cfg = FlightConfig(stops=T_SHORT)
     coef = np.zeros((1, 36, 19, 6))
     da = 2 * np.pi / 36
-    assert L.lane_support(cfg, (K.AERO_TABLE, 0.0, coef, None, -np.pi, da)) is None
-    assert "first alpha" in L.lane_support(cfg, (K.AERO_TABLE, 0.0, coef, None, 3.5 * np.pi, da))
+    def aero(alpha0):
+        return K.Aero(K.AERO_TABLE, 0.0, coef, np.ones(1), alpha0, da, -np.pi / 2, np.pi / 18, False)
+
+    assert L.lane_support(cfg, aero(-np.pi)) is None
+    assert "first alpha" in L.lane_support(cfg, aero(3.5 * np.pi))
     padded = L.pad_table(np.arange(2 * 3 * 2 * 1, dtype=float).reshape(2, 3, 2, 1))
     np.testing.assert_array_equal(padded.reshape(2, 4, 2, 1)[:, 3], padded.reshape(2, 4, 2, 1)[:, 0])
 
