@@ -23,8 +23,8 @@ from fragmodel.ensemble.stats import (
     drift_statistics,
     histogram,
     quantile_block,
-    summarize,
 )
+from fragmodel.ensemble.summary import summarize
 from fragmodel.ensemble.tumbling import TumblingOptions, classify_tumbling, tumbling_fractions
 
 __all__ = [

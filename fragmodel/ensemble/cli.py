@@ -108,8 +108,8 @@ def _short(s: dict, out: str) -> str:
         lines.append(f"steady tumbling rate {st['steady_tumbling_rate_deg_s']:.3g} deg/s")
     for r in s.get("size_study") or []:
         tag = f"{r['stop_distance_m']:g}m"
-        q = r[f"speed_at_{tag}_m_s"]
-        one = r.get(f"one_dof_speed_at_{tag}_m_s")
+        q = r["at_stop_distance"]["final_speed_m_s"]
+        one = r.get("one_dof_final_speed_m_s")
         lines.append(f"size {100 * r['length_m']:g} cm: speed at {tag} median "
                      f"{_num(q['median'], '.4g')} m/s, mean {_num(q['mean'], '.4g')} m/s "
                      f"({r['n_reached']} of {r['n']} reached {tag})"

@@ -20,49 +20,27 @@ Definitions
 
 Members that did not reach a quantity (NaN, e.g. a station beyond where they stopped) are left
 out of its statistics and counted in ``n``.
+
+The summary of an ensemble built from these blocks (one set of keys for the study and the
+catalogue) is :func:`fragmodel.ensemble.summary.summarize`.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
     "QUANTILE_KEYS",
-    "StatsOptions",
     "quantile_block",
     "histogram",
     "bootstrap_quantiles",
     "drift_statistics",
     "skewness",
-    "summarize",
 ]
 
 #: Keys of every quantile block, in order.
 QUANTILE_KEYS = ("min", "p05", "p25", "median", "p75", "p95", "max", "mean", "skewness")
 _Q = {"p05": 0.05, "p25": 0.25, "median": 0.5, "p75": 0.75, "p95": 0.95}
-
-
-@dataclass(frozen=True)
-class StatsOptions:
-    """Parameters of the statistics (one place, documented).
-
-    Attributes
-    ----------
-    histogram_bins : int
-        Bins of the histograms written to the summary and figures (the report's Figures 5-4 and
-        5-6 use about 10-15 bins for 100 members).
-    bootstrap_resamples : int
-        Resamples for the bootstrap confidence intervals (1000 gives the 2.5/97.5 % interval
-        ends to about +-1 % of the interval width's sampling error).
-    bootstrap_confidence : float
-        Two-sided coverage of the intervals (0.95).
-    """
-
-    histogram_bins: int = 15
-    bootstrap_resamples: int = 1000
-    bootstrap_confidence: float = 0.95
 
 
 def _clean(values, name: str) -> np.ndarray:
@@ -146,7 +124,15 @@ def histogram(values, bins: int | np.ndarray = 15, range_: tuple[float, float] |
             bins = np.logspace(lo, hi, int(bins) + 1)
     if x.size == 0:
         return {"edges": [], "counts": []}
-    counts, edges = np.histogram(x, bins=bins, range=range_ if not log else None)
+    rng = range_ if not log else None
+    try:
+        counts, edges = np.histogram(x, bins=bins, range=rng)
+    except ValueError:
+        if rng is not None or not isinstance(bins, int | np.integer):
+            raise
+        # values a few ulps apart (every member stopped at the stop distance): numpy cannot make
+        # finite bins over that span; widen it as numpy itself does for equal values
+        counts, edges = np.histogram(x, bins=bins, range=(float(x.min()) - 0.5, float(x.max()) + 0.5))
     return {"edges": [float(e) for e in edges], "counts": [int(c) for c in counts]}
 
 
@@ -231,49 +217,4 @@ def drift_statistics(station_drift_m, stations_m) -> list[dict]:
         out.append({"x_m": float(xj), "mean_m": mean, "max_m": mx, "mean_ratio": mean / float(xj),
                     "max_ratio": mx / float(xj), "n_reached": int(col.size),
                     "drift_m": quantile_block(col)})
-    return out
-
-
-def summarize(results, bootstrap_seed: int | None = None, options: StatsOptions | None = None) -> dict:
-    """Statistics of a :class:`~fragmodel.ensemble.results.MemberResults` (one ensemble).
-
-    The block the catalogue stores per ensemble and the study writes per case.
-
-    Parameters
-    ----------
-    results : MemberResults
-    bootstrap_seed : int or None; with a seed, bootstrap intervals of the distance and final
-        angular speed quantiles are added (``bootstrap``)
-    options : StatsOptions
-
-    Returns
-    -------
-    dict with ``n``, ``stop_reasons`` (counts), quantile blocks ``distance_m``, ``time_s``,
-    ``final_speed_m_s``, ``final_angular_speed_deg_s``, ``final_drift_m``, ``lateral_drift``
-    (per station), ``histogram`` (distance and final angular speed) and optionally ``bootstrap``.
-    """
-    opt = options or StatsOptions()
-    dist = np.asarray(results["distance_m"], dtype=float)
-    wdeg = np.degrees(np.asarray(results["final_angular_speed_rad_s"], dtype=float))
-    reasons, counts = np.unique(np.asarray(results["stop_reason"]).astype(str), return_counts=True)
-    out = {
-        "n": len(results),
-        "stop_reasons": {str(r): int(c) for r, c in zip(reasons, counts, strict=True)},
-        "distance_m": quantile_block(dist),
-        "time_s": quantile_block(results["time_s"]),
-        "final_speed_m_s": quantile_block(results["final_speed_m_s"]),
-        "final_angular_speed_deg_s": quantile_block(wdeg),
-        "final_drift_m": quantile_block(results["final_drift_m"]),
-        "lateral_drift": drift_statistics(results["station_drift_m"], results.stations_m)
-        if np.size(results.stations_m) else [],
-        "histogram": {"distance_m": histogram(dist, opt.histogram_bins),
-                      "final_angular_speed_deg_s": histogram(wdeg, opt.histogram_bins, log=True)},
-    }
-    if bootstrap_seed is not None:
-        out["bootstrap"] = {
-            "distance_m": bootstrap_quantiles(dist, bootstrap_seed, opt.bootstrap_resamples,
-                                              opt.bootstrap_confidence),
-            "final_angular_speed_deg_s": bootstrap_quantiles(wdeg, bootstrap_seed, opt.bootstrap_resamples,
-                                                             opt.bootstrap_confidence),
-        }
     return out

@@ -250,8 +250,7 @@ def _run_rows(summary: dict) -> list[tuple[str, str]]:
     """The 'what was run' table: fragment, model, initial conditions, stops, cases, seed, time."""
     fr = summary["fragment"]
     cases = summary.get("cases") or {}
-    first = next(iter(cases.values()), {}) if cases else {}
-    cfg = first.get("config") or {}
+    first = next(iter(cases.values()), {}) if cases else {}  # an ensemble tree (fragmodel.schema)
     rows: list[tuple[str, str]] = [("study file", f"{summary.get('source')}")]
     L = fr.get("characteristic_length_m")
     rows.append(
@@ -307,8 +306,8 @@ def _run_rows(summary: dict) -> list[tuple[str, str]]:
                 + ("; " + ", ".join(spread) if spread else ""),
             )
         )
-    rows.append(("stop condition", _stops_text(cfg.get("stops"))))
-    env = cfg.get("environment") or {}
+    rows.append(("stop condition", _stops_text(first.get("stop"))))
+    env = first.get("environment") or {}
     if env:
         atm = env.get("atmosphere")
         txt = (
@@ -321,7 +320,7 @@ def _run_rows(summary: dict) -> list[tuple[str, str]]:
         if w and any(w):
             txt += f"; wind ({', '.join(_f(x, 'g') for x in w)}) m/s"
         rows.append(("environment", txt))
-    integ = cfg.get("integrator") or {}
+    integ = first.get("integrator") or {}
     if integ:
         rows.append(
             (
@@ -331,7 +330,7 @@ def _run_rows(summary: dict) -> list[tuple[str, str]]:
                 else f"adaptive ({integ.get('method')}), rtol {_f(integ.get('rtol'), 'g')}",
             )
         )
-        rows.append(("rate damping", "on" if cfg.get("rate_damping") else "off"))
+        rows.append(("rate damping", "on" if _g(first, "aero", "rate_damping") else "off"))
     if cases:
         rows.append(("cases (members)", ", ".join(f"{k} ({v.get('n')})" for k, v in cases.items())))
     rows.append(
@@ -606,17 +605,17 @@ def _spin_sections(spin: list, st: dict, figures: dict) -> list[ReportSection]:
 
 def _size_sections(size: list, figures: dict) -> list[ReportSection]:
     d = size[0]["stop_distance_m"]
-    tag = f"{d:g}m"
 
     def lab(r):
         return f"L = {_f(100 * r['length_m'], 'g')} cm"
 
-    sp = [r.get(f"speed_at_{tag}_m_s") or {} for r in size]
-    dr = [r.get(f"lateral_drift_at_{tag}_m") or {} for r in size]
-    an = [r.get(f"angular_speed_at_{tag}_deg_s") or {} for r in size]
+    # the members that reached the stop distance: their final values are the values there
+    sp = [_g(r, "at_stop_distance", "final_speed_m_s") or {} for r in size]
+    dr = [_g(r, "at_stop_distance", "final_drift_m") or {} for r in size]
+    an = [_g(r, "at_stop_distance", "final_angular_speed_deg_s") or {} for r in size]
     over = [
-        None if r.get(f"one_dof_speed_at_{tag}_m_s") is None or q.get("mean") is None
-        else r[f"one_dof_speed_at_{tag}_m_s"] - q["mean"]
+        None if r.get("one_dof_final_speed_m_s") is None or q.get("mean") is None
+        else r["one_dof_final_speed_m_s"] - q["mean"]
         for r, q in zip(size, sp, strict=True)
     ]
     return [
@@ -628,7 +627,7 @@ def _size_sections(size: list, figures: dict) -> list[ReportSection]:
             quantiles=[(lab(r), q) for r, q in zip(size, sp, strict=True)],
             quantile_unit="m/s",
             numbers=[
-                (lab(r), f"1DOF {_f(r.get(f'one_dof_speed_at_{tag}_m_s'), '.4g')} m/s, "
+                (lab(r), f"1DOF {_f(r.get('one_dof_final_speed_m_s'), '.4g')} m/s, "
                          f"{_f(o, '+.3g')} m/s above the mean")
                 for r, o in zip(size, over, strict=True)
             ],

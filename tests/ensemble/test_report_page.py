@@ -51,11 +51,10 @@ def test_summary_has_every_key_of_issue_5(quick):
     assert {"fraction_max_axis", "fraction_min_axis", "fraction_other"} <= set(o["tumbling"])
     for r in s["spin_study"]:
         assert {"initial_angular_speed_deg_s", "distance_m", "final_angular_speed_deg_s"} <= set(r), r
-    d = s["size_study"][0]["stop_distance_m"]
-    tag = f"{d:g}m"  # the quick study stops the size cases at 10 m (the report: 25 m)
-    for r in s["size_study"]:
-        assert {"length_m", f"speed_at_{tag}_m_s", f"lateral_drift_at_{tag}_m",
-                f"angular_speed_at_{tag}_deg_s", f"one_dof_speed_at_{tag}_m_s"} <= set(r), sorted(r)
+    for r in s["size_study"]:  # the quick study stops the size cases at 10 m (the report: 25 m)
+        assert {"length_m", "stop_distance_m", "n_reached", "one_dof_final_speed_m_s",
+                "at_stop_distance"} <= set(r), sorted(r)
+        assert {"final_speed_m_s", "final_drift_m", "final_angular_speed_deg_s"} <= set(r["at_stop_distance"])
     assert {"wall_s", "integration_wall_s", "trajectories", "steps"} <= set(s["runtime"])
 
 
@@ -163,9 +162,9 @@ def _minimal_summary(warnings):
         "fragment": {"name": "f", "mass_kg": 0.01, "characteristic_length_m": None,
                      "principal_moments_kg_m2": [3e-7, 2e-7, 1e-7]},
         "orientation_study": None, "spin_study": [],
-        "size_study": [{"length_m": 0.02, "stop_distance_m": 20.0, "speed_at_20m_m_s": q,
-                        "lateral_drift_at_20m_m": q, "angular_speed_at_20m_deg_s": q,
-                        "one_dof_speed_at_20m_m_s": 1.5}],
+        "size_study": [{"length_m": 0.02, "stop_distance_m": 20.0, "one_dof_final_speed_m_s": 1.5,
+                        "at_stop_distance": {"final_speed_m_s": q, "final_drift_m": q,
+                                             "final_angular_speed_deg_s": q}}],
         "runtime": {"wall_s": 1.0, "integration_wall_s": 0.5, "table_build_s": 0.0, "trajectories": 3,
                     "steps": 10},
         "warnings": warnings,

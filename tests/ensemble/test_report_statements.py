@@ -147,14 +147,16 @@ def test_size_sweep(study):
     sizes = {round(c["length_m"], 3): c for c in study["size_study"]}
     assert sorted(sizes) == [0.01, 0.02, 0.03, 0.04, 0.05]
     order = sorted(sizes)
-    mean_v = [sizes[L]["speed_at_25m_m_s"]["mean"] for L in order]
-    one_dof = [sizes[L]["one_dof_speed_at_25m_m_s"] for L in order]
-    drift = [sizes[L]["lateral_drift_at_25m_m"]["mean"] for L in order]
-    spin = [sizes[L]["angular_speed_at_25m_deg_s"]["median"] for L in order]
+    assert all(sizes[L]["stop_distance_m"] == 25.0 for L in order)
+    at = {L: sizes[L]["at_stop_distance"] for L in order}  # the members that reached 25 m
+    mean_v = [at[L]["final_speed_m_s"]["mean"] for L in order]
+    one_dof = [sizes[L]["one_dof_final_speed_m_s"] for L in order]
+    drift = [at[L]["final_drift_m"]["mean"] for L in order]
+    spin = [at[L]["final_angular_speed_deg_s"]["median"] for L in order]
     # Figure 5-11: the speed at 25 m falls as fragments get smaller, left-skewed; the 1DOF model
     # slightly over-predicts the mean (documented 5-10 % above)
     assert all(a < b for a, b in zip(mean_v, mean_v[1:], strict=False)), mean_v
-    assert all(sizes[L]["speed_at_25m_m_s"]["skewness"] < 0 for L in order)
+    assert all(at[L]["final_speed_m_s"]["skewness"] < 0 for L in order)
     for v, v1 in zip(mean_v, one_dof, strict=True):
         assert 1.0 < v1 / v < 1.11, (v1, v)
     printed = ("912", "1469", "1735", "1888", "1982", "1003", "1595", "1855", "1999", "2091")
@@ -169,6 +171,6 @@ def test_size_sweep(study):
     # after 25 m (documented: the 4 cm case, 8.9e4 / 1.32e5 = 67 %)
     assert all(a > b for a, b in zip(spin, spin[1:], strict=False)), spin
     steady = study["steady_tumbling"]["steady_tumbling_rate_deg_s"]
-    assert 0.5 < sizes[0.04]["angular_speed_at_25m_deg_s"]["median"] / steady < 0.8
+    assert 0.5 < at[0.04]["final_angular_speed_deg_s"]["median"] / steady < 0.8
     for got, p in zip(spin, ("6.8e5", "2.3e5", "1.4e5", "8.9e4", "7.8e4"), strict=True):
         _docs(got, p, what="size-sweep angular speed median")

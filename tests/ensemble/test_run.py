@@ -7,6 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from fragmodel.ensemble import EnsembleSpec, MemberResults, run_members, summarize
+from fragmodel.ensemble.summary import SummaryOptions
 from fragmodel.flight import FlightConfig
 
 from .conftest import same_columns
@@ -59,7 +60,7 @@ def test_results_columns(spec, full):
     assert full["station_drift_m"].shape == (6, 2)
     assert np.allclose(full["final_drift_m"], np.hypot(full["final_position_m"][:, 1],
                                                        full["final_position_m"][:, 2]))
-    s = summarize(full, bootstrap_seed=1)
+    s = summarize(full, options=SummaryOptions(bootstrap_seed=1))
     assert s["n"] == 6 and s["distance_m"]["n"] == 6 and len(s["lateral_drift"]) == 2
     assert s["bootstrap"]["distance_m"]["median"]["low"] <= s["distance_m"]["median"]
 

@@ -91,10 +91,12 @@ def test_summary_has_the_required_keys(quick):
     # the zero-spin case is the orientation ensemble itself (same members, reused)
     assert s["spin_study"][0]["distance_m"] == o["distance_m"]
     for r in s["size_study"]:
-        for k in ("speed_at_10m_m_s", "lateral_drift_at_10m_m", "angular_speed_at_10m_deg_s"):
-            _block(r[k], f"size.{k}")
-        assert math.isfinite(r["one_dof_speed_at_10m_m_s"])
-    assert s["size_study"][0]["speed_at_10m_m_s"]["mean"] < s["size_study"][1]["speed_at_10m_m_s"]["mean"], \
+        assert r["stop_distance_m"] == 10.0
+        for k in ("final_speed_m_s", "final_drift_m", "final_angular_speed_deg_s"):
+            _block(r["at_stop_distance"][k], f"size.at_stop_distance.{k}")
+        assert math.isfinite(r["one_dof_final_speed_m_s"])
+    speeds = [r["at_stop_distance"]["final_speed_m_s"]["mean"] for r in s["size_study"]]
+    assert speeds[0] < speeds[1], \
         "larger fragments keep more speed (report section 5.4)"
     rt = s["runtime"]
     assert rt["trajectories"] == 12 + 12 + 24, "spin 0 reused: orientation 12 + spin 12 + size 24"
@@ -239,8 +241,8 @@ def test_size_study_with_constant_drag_is_eq_c11(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["orientation_study"] is None
     for r in s["size_study"]:
-        q = r["speed_at_20m_m_s"]
-        assert q["min"] == pytest.approx(r["one_dof_speed_at_20m_m_s"], rel=1e-7), \
+        q = r["at_stop_distance"]["final_speed_m_s"]
+        assert q["min"] == pytest.approx(r["one_dof_final_speed_m_s"], rel=1e-7), \
             "RK4 (dt 1e-5 s) against the closed form: < 1e-7 relative"
         assert q["max"] == pytest.approx(q["min"], rel=1e-12), "constant drag: orientation does not matter"
 
@@ -256,5 +258,7 @@ def test_size_case_that_never_reaches_its_distance_is_reported_not_a_crash(tmp_p
     text_out = capsys.readouterr().out
     assert "speed at 50m median n/a m/s" in text_out and "(0 of 2 reached 50m)" in text_out, text_out
     s = json.loads((out / "summary.json").read_text())
-    assert s["size_study"][0]["speed_at_50m_m_s"]["median"] is None
+    row = s["size_study"][0]
+    assert row["n_reached"] == 0 and row["at_stop_distance"]["n"] == 0
+    assert row["at_stop_distance"]["final_speed_m_s"]["median"] is None
     assert any("reason 'time'" in w for w in s["warnings"]), s["warnings"]

@@ -223,6 +223,6 @@ def _same_members(a: EnsembleSpec, b: EnsembleSpec) -> bool:
     da, db = a.to_dict(), b.to_dict()
     for d in (da, db):
         d.pop("label")
-        d["config"].pop("history_every")
-        d["config"].pop("drift_stations_m")
+        d["output"].pop("history_every")
+        d["output"].pop("drift_stations_m")
     return da == db and a.aero is b.aero and a.fragment is b.fragment

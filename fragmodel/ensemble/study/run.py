@@ -18,7 +18,6 @@ from fragmodel.ensemble.distributions import Distribution
 from fragmodel.ensemble.results import MemberResults
 from fragmodel.ensemble.run import RunInfo
 from fragmodel.ensemble.spec import EnsembleSpec
-from fragmodel.ensemble.stats import StatsOptions
 from fragmodel.ensemble.study import policy
 from fragmodel.ensemble.study.cases import _case_label, _decimate, _history_every, _run_cases
 from fragmodel.ensemble.study.config import StudyConfig
@@ -111,7 +110,6 @@ def _compute_study(cfg: StudyConfig, out_dir, workers, progress, say):
     info = RunInfo()
     decisions: list = []
     tum_opt = TumblingOptions()
-    st_opt = StatsOptions()
     figures: dict[str, Path] = {}
     parts: list[MemberResults] = []
     summary: dict = {"schema": "fragmodel.study/1", "source": cfg.source, "seed": base["seed"]}
@@ -156,7 +154,7 @@ def _compute_study(cfg: StudyConfig, out_dir, workers, progress, say):
         orient = _run_cases([orient_spec], None, None, workers, progress, info, say, decisions, tum_opt)[0]
         orient.histories = [_decimate(h, cfg.history_points) for h in orient.histories]
         parts.append(orient.with_case("orientation", "orientation"))
-        summary["orientation_study"] = _orientation_summary(cfg, orient, one, st_opt)
+        summary["orientation_study"] = _orientation_summary(cfg, orient, one, tum_opt)
         figures.update(F.orientation_figures(cfg, out, orient, one, mass, summary["orientation_study"]))
     else:
         summary["orientation_study"] = None

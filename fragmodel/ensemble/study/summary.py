@@ -1,121 +1,67 @@
-"""The study's summary blocks: orientation ensemble, spin and size cases, convergence, bootstrap."""
+"""The study's summary blocks: orientation ensemble, spin and size cases, convergence, bootstrap.
+
+Every block is :func:`fragmodel.ensemble.summary.summarize` of the case's members (one set of
+keys, the catalogue's too) plus what only the study has: the orientation ensemble's 1DOF
+comparison (``one_dof``) and convergence table; a spin case's initial angular speed; a size
+case's length, scale, mass, stop distance and 1DOF speed, with the summary of the members that
+reached the stop distance under ``at_stop_distance`` (their ``final_*`` values are the values
+at that distance).
+"""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from fragmodel.ensemble.results import MemberResults
-from fragmodel.ensemble.stats import (
-    bootstrap_quantiles,
-    drift_statistics,
-    histogram,
-    quantile_block,
-)
-from fragmodel.ensemble.tumbling import TumblingOptions, tumbling_fractions
+from fragmodel.ensemble.stats import bootstrap_quantiles, quantile_block
+from fragmodel.ensemble.summary import RAD_S_TO_DEG_S, SummaryOptions, summarize
+from fragmodel.ensemble.tumbling import TumblingOptions
 
-RAD_S_TO_DEG_S = 180.0 / math.pi
+__all__ = ["RAD_S_TO_DEG_S"]
 
 
-def _deg_block(rad_s) -> dict:
-    return quantile_block(np.asarray(rad_s, dtype=float) * RAD_S_TO_DEG_S)
+def _options(cfg, tumbling: TumblingOptions | None = None,
+             keys: tuple[str, ...] = ("distance_m", "final_angular_speed_deg_s")) -> SummaryOptions:
+    """The summary options of a study case: its [analyses] bootstrap, no tumbling block unless
+    the case was classified with ``tumbling``."""
+    bs = cfg.bootstrap
+    if bs is None:
+        return SummaryOptions(tumbling=tumbling)
+    return SummaryOptions(bootstrap_seed=bs["seed"], bootstrap_resamples=bs["resamples"],
+                          bootstrap_confidence=bs["confidence"], bootstrap_keys=keys, tumbling=tumbling)
 
 
-def _orientation_summary(cfg, res: MemberResults, one, st_opt) -> dict:
-    dist = res["distance_m"]
-    wdeg = res["final_angular_speed_rad_s"] * RAD_S_TO_DEG_S
-    s = {
-        "n": len(res),
-        "distance_m": quantile_block(dist),
-        "final_angular_speed_deg_s": quantile_block(wdeg),
-        "final_speed_m_s": quantile_block(res["final_speed_m_s"]),
-        "time_s": quantile_block(res["time_s"]),
-        "lateral_drift": drift_statistics(res["station_drift_m"], res.stations_m),
-        "one_dof": one,
-        "stop_reasons": _reasons(res),
-        "histogram": {
-            "distance_m": histogram(dist, st_opt.histogram_bins),
-            "final_angular_speed_deg_s": histogram(wdeg, st_opt.histogram_bins, log=True),
-        },
-    }
-    labels = [x for x in res["tumbling"] if x]
-    s["tumbling"] = tumbling_fractions(labels) if cfg.tumbling else None
-    if cfg.tumbling:
-        s["tumbling"]["options"] = {
-            "window_fraction": TumblingOptions().window_fraction,
-            "max_cone_deg": TumblingOptions().max_cone_deg,
-            "sign_fraction": TumblingOptions().sign_fraction,
-        }
-        # a softer measure beside the classification: the principal axis omega stays closest to
-        # on average over the late window (largest mean |cos|), and the mean alignments
-        al = np.asarray(res["tumbling_alignment"], dtype=float)
-        ok = np.all(np.isfinite(al), axis=1)
-        near = np.argmax(al[ok], axis=1) if np.any(ok) else np.zeros(0, dtype=int)
-        m = max(int(np.count_nonzero(ok)), 1)
-        s["tumbling"]["nearest_axis_fraction"] = {
-            "max": float(np.count_nonzero(near == 0) / m),
-            "mid": float(np.count_nonzero(near == 1) / m),
-            "min": float(np.count_nonzero(near == 2) / m),
-        }
-        s["tumbling"]["mean_alignment"] = {
-            k: float(np.mean(al[ok, j])) if np.any(ok) else None for j, k in enumerate(("max", "mid", "min"))
-        }
+def _orientation_summary(cfg, res: MemberResults, one, tumbling: TumblingOptions) -> dict:
+    """The orientation ensemble: the summary (a tumbling block when [analyses] tumbling is on),
+    the 1DOF comparison ``one_dof`` and, with the bootstrap, the ``convergence`` table."""
+    s = summarize(res, options=_options(cfg, tumbling if cfg.tumbling else None))
+    s["one_dof"] = one
     if cfg.bootstrap is not None:
-        bs = cfg.bootstrap
-        s["bootstrap"] = {
-            "distance_m": bootstrap_quantiles(dist, bs["seed"], bs["resamples"], bs["confidence"]),
-            "final_angular_speed_deg_s": bootstrap_quantiles(
-                wdeg, bs["seed"], bs["resamples"], bs["confidence"]
-            ),
-        }
-        s["convergence"] = _convergence(dist, bs)
+        s["convergence"] = _convergence(res["distance_m"], cfg.bootstrap)
     return s
 
 
 def _spin_row(cfg, w: float, res: MemberResults) -> dict:
     """One row of ``spin_study``: the case with initial angular speed ``w`` (deg/s)."""
-    return {
-        "initial_angular_speed_deg_s": w,
-        "n": len(res),
-        "distance_m": quantile_block(res["distance_m"]),
-        "final_angular_speed_deg_s": _deg_block(res["final_angular_speed_rad_s"]),
-        "stop_reasons": _reasons(res),
-        "bootstrap": _bootstrap(
-            cfg,
-            {
-                "distance_m": res["distance_m"],
-                "final_angular_speed_deg_s": res["final_angular_speed_rad_s"] * RAD_S_TO_DEG_S,
-            },
-        ),
-    }
+    return {"initial_angular_speed_deg_s": w, **summarize(res, options=_options(cfg))}
 
 
 def _size_row(cfg, L: float, L0: float, mass_kg: float, res: MemberResults, sd: dict | None, k: int) -> dict:
     """One row of ``size_study``: the case scaled to length ``L`` (m) from ``L0``; ``sd`` is the
     1DOF estimate over all lengths (:func:`fragmodel.ensemble.analyses.size_one_dof`), ``k`` this
     case's index in it."""
-    d = cfg.size_stop_distance_m
-    tag = f"{d:g}m"
-    reached = res["stop_reason"] == "distance"
+    reached = np.asarray(res["stop_reason"]) == "distance"
     return {
         "length_m": L,
         "scale": L / L0,
         "mass_kg": mass_kg * (L / L0) ** 3,
         "n": len(res),
-        "stop_distance_m": d,
+        "stop_distance_m": cfg.size_stop_distance_m,
         "n_reached": int(np.count_nonzero(reached)),
-        f"speed_at_{tag}_m_s": quantile_block(np.where(reached, res["final_speed_m_s"], np.nan)),
-        f"lateral_drift_at_{tag}_m": quantile_block(np.where(reached, res["final_drift_m"], np.nan)),
-        f"angular_speed_at_{tag}_deg_s": _deg_block(
-            np.where(reached, res["final_angular_speed_rad_s"], np.nan)
-        ),
-        f"one_dof_speed_at_{tag}_m_s": None if sd is None else float(sd["speed_m_s"][k]),
-        "one_dof_C_m": None if sd is None else float(sd["C_m"][k]),
         "stop_reasons": _reasons(res),
-        "bootstrap": _bootstrap(
-            cfg, {f"speed_at_{tag}_m_s": np.where(reached, res["final_speed_m_s"], np.nan)}
-        ),
+        "one_dof_final_speed_m_s": None if sd is None else float(sd["speed_m_s"][k]),
+        "one_dof_C_m": None if sd is None else float(sd["C_m"][k]),
+        "at_stop_distance": summarize(res.take(reached), options=_options(cfg, keys=("final_speed_m_s",))),
     }
 
 
@@ -137,16 +83,6 @@ def _convergence(values, bs) -> list[dict]:
             }
         )
     return rows
-
-
-def _bootstrap(cfg, values: dict) -> dict | None:
-    """Bootstrap intervals of the quantile blocks of the given samples (None when switched off)."""
-    bs = cfg.bootstrap
-    if bs is None:
-        return None
-    return {
-        k: bootstrap_quantiles(v, bs["seed"], bs["resamples"], bs["confidence"]) for k, v in values.items()
-    }
 
 
 def _reasons(res: MemberResults) -> dict:
