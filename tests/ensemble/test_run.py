@@ -105,14 +105,14 @@ def test_study_default_uses_all_cores_when_the_pool_forks(spec, full, monkeypatc
     from fragmodel.ensemble.run import RunInfo
     from fragmodel.ensemble.spec import sample_members
     from fragmodel.ensemble.study import policy as study_policy
-    from fragmodel.flight import Body, api
+    from fragmodel.flight import Body, pool
 
     states, _ = sample_members(spec, np.arange(6))
     body = Body.from_mass_properties(spec.fragment.mass)
     monkeypatch.setattr(study_policy, "cores", lambda: 2)
     policy = study.ParallelPolicy(pilot_members=2)
     for method, expect in (("fork", 2), ("running", 2), ("spawn", 1)):
-        monkeypatch.setattr(api, "pool_start_method", lambda w, m=method: m)
+        monkeypatch.setattr(pool, "pool_start_method", lambda w, m=method: m)
         decisions = []
         res = study._fly(body, spec.aero, states, spec.config, None, None, False, RunInfo(), decisions,
                          "t", policy)

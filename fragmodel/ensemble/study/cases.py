@@ -102,10 +102,11 @@ def _fly(
                 progress=prog,
             )
 
-    from fragmodel.flight.api import pool_start_method
+    from fragmodel.flight import pool as flight_pool
 
-    cores = policy_mod.cores()  # looked up at call time (tests patch it)
-    method = pool_start_method(cores) if cores > 1 else "none"
+    # cores() and the pool functions are looked up at call time (tests patch them)
+    cores = policy_mod.cores()
+    method = flight_pool.pool_start_method(cores) if cores > 1 else "none"
     if workers is not None or n <= policy.pilot_members or cores == 1:
         w = workers if workers is not None else 1
         res = fly(0, n, w, progress)
@@ -119,9 +120,7 @@ def _fly(
     else:
         k = policy.pilot_members
         # one bar over the pilot and the rest, so the user sees n members, not n - pilot
-        from fragmodel.flight.api import progress_bar
-
-        bar = progress_bar(n, progress)
+        bar = flight_pool.progress_bar(n, progress)
         tp = time.perf_counter()
         pilot = fly(0, k, 1, bar if bar is not None else False)
         per_member = (time.perf_counter() - tp) / k
