@@ -29,11 +29,16 @@ regular grid over the whole sphere (alpha in [-180, 180), a row at +180 must rep
 beta from -90 to 90) or, with ``symmetry_planes``, a part of it whose mirror images complete
 it; positive reference quantities in a known unit. A refused file raises ValueError naming the
 file, the line and the column.
+
+Both functions take a path or a file-like object (text or binary), and :func:`read_csv` also
+takes the file's bytes, so a caller holding the data in memory (the catalogue's upload and
+download) needs no temporary file; ``name`` then stands for the file in messages.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 import re
@@ -52,26 +57,46 @@ _AREA_UNITS = {"m2": 1.0, "cm2": 1e-4, "mm2": 1e-6, "in2": 0.0254 ** 2}
 _ANGLE_UNITS = {"deg": 1.0, "rad": 180.0 / math.pi}
 
 
+def _is_binary(fh) -> bool:
+    return isinstance(fh, io.RawIOBase | io.BufferedIOBase) or "b" in getattr(fh, "mode", "")
+
+
 def write_csv(table: CoefficientTable, path) -> None:
-    """Write ``table`` as CSV (all nodes, full precision: ``repr`` of each float)."""
-    path = os.fspath(path)
-    with open(path, "w", newline="") as fh:
-        fh.write(f"# format = {CSV_FORMAT}\n")
-        fh.write(f"# method = {table.method}\n")
-        if table.fragment.get("name"):
-            fh.write(f"# name = {table.fragment['name']}\n")
-        fh.write(f"# reference_area_m2 = {table.reference_area_m2!r}\n")
-        fh.write(f"# reference_length_m = {table.reference_length_m!r}\n")
-        fh.write("# moment_center_m = " + " ".join(repr(float(x)) for x in table.moment_center_m) + "\n")
-        fh.write("# coefficients: body axes, C_F = F/(0.5 rho U^2 A_r), C_M = M/(0.5 rho U^2 A_r L_r) about "
-                 "the moment centre; d = (cos a cos b, sin b, sin a cos b)\n")
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["mach", "alpha_deg", "beta_deg", *COEFFICIENT_NAMES])
-        for m, mach in enumerate(table.mach):
-            for i, a in enumerate(table.alpha_deg):
-                for j, b in enumerate(table.beta_deg):
-                    w.writerow([repr(float(mach)), repr(float(a)), repr(float(b)),
-                                *(repr(float(x)) for x in table.coefficients[m, i, j])])
+    """Write ``table`` as CSV (all nodes, full precision: ``repr`` of each float).
+
+    ``path`` is a file name or a file-like object with ``write``: text (``io.StringIO``, a file
+    opened with ``newline=""``) or binary (``io.BytesIO``; UTF-8), written at its position and
+    left open.
+    """
+    if hasattr(path, "write"):
+        if _is_binary(path):
+            text = io.StringIO(newline="")
+            _write_csv(table, text)
+            path.write(text.getvalue().encode("utf-8"))
+        else:
+            _write_csv(table, path)
+        return
+    with open(os.fspath(path), "w", newline="") as fh:
+        _write_csv(table, fh)
+
+
+def _write_csv(table: CoefficientTable, fh) -> None:
+    fh.write(f"# format = {CSV_FORMAT}\n")
+    fh.write(f"# method = {table.method}\n")
+    if table.fragment.get("name"):
+        fh.write(f"# name = {table.fragment['name']}\n")
+    fh.write(f"# reference_area_m2 = {table.reference_area_m2!r}\n")
+    fh.write(f"# reference_length_m = {table.reference_length_m!r}\n")
+    fh.write("# moment_center_m = " + " ".join(repr(float(x)) for x in table.moment_center_m) + "\n")
+    fh.write("# coefficients: body axes, C_F = F/(0.5 rho U^2 A_r), C_M = M/(0.5 rho U^2 A_r L_r) about "
+             "the moment centre; d = (cos a cos b, sin b, sin a cos b)\n")
+    w = csv.writer(fh, lineterminator="\n")
+    w.writerow(["mach", "alpha_deg", "beta_deg", *COEFFICIENT_NAMES])
+    for m, mach in enumerate(table.mach):
+        for i, a in enumerate(table.alpha_deg):
+            for j, b in enumerate(table.beta_deg):
+                w.writerow([repr(float(mach)), repr(float(a)), repr(float(b)),
+                            *(repr(float(x)) for x in table.coefficients[m, i, j])])
 
 
 def _num(text: str, where: str) -> float:
@@ -94,125 +119,145 @@ def _grid_step(values: np.ndarray, what: str, source: str) -> float:
 
 
 def read_csv(path, *, mach: float | None = None, reference_area_m2: float | None = None,
-             reference_length_m: float | None = None, method: str | None = None) -> CoefficientTable:
+             reference_length_m: float | None = None, method: str | None = None,
+             name: str | None = None) -> CoefficientTable:
     """Read and validate a CSV coefficient table.
 
     Parameters
     ----------
-    path : str or path-like
+    path : str or path-like, the file's bytes, or a file-like object with ``read`` (text, or
+        binary decoded as a file opened by name would be; read from its position, left open)
     mach : float, required when the file has no ``mach`` column
     reference_area_m2, reference_length_m : float, override (or supply) the file's values
     method : str, default the file's ``method`` or "import"
+    name : str, the file's name in messages and in ``parameters["source_file"]`` when ``path``
+        is bytes or a file-like object (default its ``name`` attribute, else "<csv>")
     """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: no such CSV file")
-    if os.path.isdir(path):
-        raise ValueError(f"{path}: is a directory, not a CSV file")
+    args = (mach, reference_area_m2, reference_length_m, method)
+    if isinstance(path, bytes | bytearray | memoryview):
+        return _read_text(io.TextIOWrapper(io.BytesIO(bytes(path)), newline=""), name or "<csv>", args)
+    if hasattr(path, "read"):
+        label = name or str(getattr(path, "name", "<csv>"))
+        if not _is_binary(path):
+            return _read_text(path, label, args)
+        text = io.TextIOWrapper(path, newline="")
+        try:
+            return _read_text(text, label, args)
+        finally:
+            text.detach()  # the caller's stream stays open
+    label = os.fspath(path)
+    if not os.path.exists(label):
+        raise FileNotFoundError(f"{label}: no such CSV file")
+    if os.path.isdir(label):
+        raise ValueError(f"{label}: is a directory, not a CSV file")
+    with open(label, newline="") as fh:
+        return _read_text(fh, label, args)
+
+
+def _read_text(fh, label: str, args: tuple) -> CoefficientTable:
     try:
-        return _read_csv(path, mach, reference_area_m2, reference_length_m, method)
+        return _read_csv(fh, label, *args)
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a UTF-8 text CSV file (byte {exc.start}: {exc.reason})") from None
+        raise ValueError(f"{label}: not a UTF-8 text CSV file (byte {exc.start}: {exc.reason})") from None
 
 
-def _read_csv(path, mach, reference_area_m2, reference_length_m, method) -> CoefficientTable:
+def _read_csv(fh, path, mach, reference_area_m2, reference_length_m, method) -> CoefficientTable:
     meta: dict = {}
     planes: list[str] = []
     header = None
     rows = []
-    with open(path, newline="") as fh:
-        for lineno, line in enumerate(fh, start=1):
-            s = line.strip()
-            if not s:
-                continue
-            if s.startswith("#"):
-                body = s[1:].strip()
-                if "=" not in body:
-                    continue  # free comment
-                key, _, val = (p.strip() for p in body.partition("="))
-                if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
-                    continue  # free comment that happens to contain '='
-                where = f"{path}, line {lineno}"
-                if header is not None:
-                    if key in ("format", "method", "name", "symmetry_planes") or key.startswith(
-                            ("reference_area_", "reference_length_", "moment_center_")):
-                        raise ValueError(f"{where}: metadata {key!r} after the header line; "
-                                         "put '# key = value' lines before the header")
-                    continue  # free comment
-                if key == "format":
-                    if val != CSV_FORMAT:
-                        raise ValueError(f"{where}: unknown format {val!r} (expected {CSV_FORMAT!r})")
-                elif key in ("method", "name"):
-                    meta[key] = val
-                elif key == "symmetry_planes":
-                    planes = val.replace(",", " ").split()
-                    for p in planes:
-                        if p not in PLANE_NORMAL_AXIS:
-                            raise ValueError(f"{where}: unknown symmetry plane {p!r}; "
-                                             f"use {sorted(PLANE_NORMAL_AXIS)}")
-                elif key.startswith("reference_area_"):
-                    unit = key[len("reference_area_"):]
-                    if unit not in _AREA_UNITS:
-                        raise ValueError(f"{where}: unknown area unit {unit!r} in {key!r}; use one of "
-                                         f"{sorted(_AREA_UNITS)}")
-                    meta["reference_area_m2"] = _num(val, f"{where}, {key}") * _AREA_UNITS[unit]
-                elif key.startswith("reference_length_"):
-                    unit = key[len("reference_length_"):]
-                    if unit not in _LENGTH_UNITS:
-                        raise ValueError(f"{where}: unknown length unit {unit!r} in {key!r}; use one of "
-                                         f"{sorted(_LENGTH_UNITS)}")
-                    meta["reference_length_m"] = _num(val, f"{where}, {key}") * _LENGTH_UNITS[unit]
-                elif key.startswith("moment_center_"):
-                    unit = key[len("moment_center_"):]
-                    if unit not in _LENGTH_UNITS:
-                        raise ValueError(f"{where}: unknown length unit {unit!r} in {key!r}; use one of "
-                                         f"{sorted(_LENGTH_UNITS)}")
-                    parts = val.replace(",", " ").split()
-                    if len(parts) != 3:
-                        raise ValueError(f"{where}: {key} needs 3 numbers, got {len(parts)}")
-                    meta["moment_center_m"] = [_num(p, f"{where}, {key}") * _LENGTH_UNITS[unit]
-                                               for p in parts]
-                else:
-                    raise ValueError(f"{where}: unknown metadata key {key!r}")
-                continue
-            try:
-                fields = next(csv.reader([s]))
-            except csv.Error as exc:
-                raise ValueError(f"{path}, line {lineno}: not a CSV row: {exc}") from None
-            if header is None:
-                header = [f.strip() for f in fields]
-                hdr_where = f"{path}, line {lineno} (header)"
-                ang = {}
-                for name in ("alpha", "beta"):
-                    found = [h for h in header if h.startswith(name + "_")]
-                    if len(found) != 1:
-                        raise ValueError(f"{hdr_where}: needs exactly one {name}_deg or {name}_rad column, "
-                                         f"got {found or 'none'}")
-                    unit = found[0][len(name) + 1:]
-                    if unit not in _ANGLE_UNITS:
-                        raise ValueError(f"{hdr_where}: unknown angle unit {unit!r} in column {found[0]!r}; "
-                                         f"use deg or rad")
-                    ang[name] = (header.index(found[0]), _ANGLE_UNITS[unit])
-                known = {"mach", *COEFFICIENT_NAMES, header[ang['alpha'][0]], header[ang['beta'][0]]}
-                for h in header:
-                    if h not in known:
-                        raise ValueError(f"{hdr_where}: unknown column {h!r}; expected mach, alpha_deg, "
-                                         f"beta_deg, {', '.join(COEFFICIENT_NAMES)}")
-                if len(set(header)) != len(header):
-                    raise ValueError(f"{hdr_where}: repeated column names")
-                for c in COEFFICIENT_NAMES:
-                    if c not in header:
-                        raise ValueError(f"{hdr_where}: missing column {c!r}")
-                cols = [header.index(c) for c in COEFFICIENT_NAMES]
-                imach = header.index("mach") if "mach" in header else None
-                continue
-            if len(fields) != len(header):
-                raise ValueError(f"{path}, line {lineno}: {len(fields)} fields, the header has {len(header)}")
-            vals = [_num(fields[k], f"{path}, line {lineno}, column {header[k]!r}")
-                    for k in range(len(fields))]
-            m = vals[imach] if imach is not None else None
-            rows.append((lineno, m, vals[ang["alpha"][0]] * ang["alpha"][1],
-                         vals[ang["beta"][0]] * ang["beta"][1], [vals[k] for k in cols]))
+    for lineno, line in enumerate(fh, start=1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            body = s[1:].strip()
+            if "=" not in body:
+                continue  # free comment
+            key, _, val = (p.strip() for p in body.partition("="))
+            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+                continue  # free comment that happens to contain '='
+            where = f"{path}, line {lineno}"
+            if header is not None:
+                if key in ("format", "method", "name", "symmetry_planes") or key.startswith(
+                        ("reference_area_", "reference_length_", "moment_center_")):
+                    raise ValueError(f"{where}: metadata {key!r} after the header line; "
+                                     "put '# key = value' lines before the header")
+                continue  # free comment
+            if key == "format":
+                if val != CSV_FORMAT:
+                    raise ValueError(f"{where}: unknown format {val!r} (expected {CSV_FORMAT!r})")
+            elif key in ("method", "name"):
+                meta[key] = val
+            elif key == "symmetry_planes":
+                planes = val.replace(",", " ").split()
+                for p in planes:
+                    if p not in PLANE_NORMAL_AXIS:
+                        raise ValueError(f"{where}: unknown symmetry plane {p!r}; "
+                                         f"use {sorted(PLANE_NORMAL_AXIS)}")
+            elif key.startswith("reference_area_"):
+                unit = key[len("reference_area_"):]
+                if unit not in _AREA_UNITS:
+                    raise ValueError(f"{where}: unknown area unit {unit!r} in {key!r}; use one of "
+                                     f"{sorted(_AREA_UNITS)}")
+                meta["reference_area_m2"] = _num(val, f"{where}, {key}") * _AREA_UNITS[unit]
+            elif key.startswith("reference_length_"):
+                unit = key[len("reference_length_"):]
+                if unit not in _LENGTH_UNITS:
+                    raise ValueError(f"{where}: unknown length unit {unit!r} in {key!r}; use one of "
+                                     f"{sorted(_LENGTH_UNITS)}")
+                meta["reference_length_m"] = _num(val, f"{where}, {key}") * _LENGTH_UNITS[unit]
+            elif key.startswith("moment_center_"):
+                unit = key[len("moment_center_"):]
+                if unit not in _LENGTH_UNITS:
+                    raise ValueError(f"{where}: unknown length unit {unit!r} in {key!r}; use one of "
+                                     f"{sorted(_LENGTH_UNITS)}")
+                parts = val.replace(",", " ").split()
+                if len(parts) != 3:
+                    raise ValueError(f"{where}: {key} needs 3 numbers, got {len(parts)}")
+                meta["moment_center_m"] = [_num(p, f"{where}, {key}") * _LENGTH_UNITS[unit]
+                                           for p in parts]
+            else:
+                raise ValueError(f"{where}: unknown metadata key {key!r}")
+            continue
+        try:
+            fields = next(csv.reader([s]))
+        except csv.Error as exc:
+            raise ValueError(f"{path}, line {lineno}: not a CSV row: {exc}") from None
+        if header is None:
+            header = [f.strip() for f in fields]
+            hdr_where = f"{path}, line {lineno} (header)"
+            ang = {}
+            for name in ("alpha", "beta"):
+                found = [h for h in header if h.startswith(name + "_")]
+                if len(found) != 1:
+                    raise ValueError(f"{hdr_where}: needs exactly one {name}_deg or {name}_rad column, "
+                                     f"got {found or 'none'}")
+                unit = found[0][len(name) + 1:]
+                if unit not in _ANGLE_UNITS:
+                    raise ValueError(f"{hdr_where}: unknown angle unit {unit!r} in column {found[0]!r}; "
+                                     f"use deg or rad")
+                ang[name] = (header.index(found[0]), _ANGLE_UNITS[unit])
+            known = {"mach", *COEFFICIENT_NAMES, header[ang['alpha'][0]], header[ang['beta'][0]]}
+            for h in header:
+                if h not in known:
+                    raise ValueError(f"{hdr_where}: unknown column {h!r}; expected mach, alpha_deg, "
+                                     f"beta_deg, {', '.join(COEFFICIENT_NAMES)}")
+            if len(set(header)) != len(header):
+                raise ValueError(f"{hdr_where}: repeated column names")
+            for c in COEFFICIENT_NAMES:
+                if c not in header:
+                    raise ValueError(f"{hdr_where}: missing column {c!r}")
+            cols = [header.index(c) for c in COEFFICIENT_NAMES]
+            imach = header.index("mach") if "mach" in header else None
+            continue
+        if len(fields) != len(header):
+            raise ValueError(f"{path}, line {lineno}: {len(fields)} fields, the header has {len(header)}")
+        vals = [_num(fields[k], f"{path}, line {lineno}, column {header[k]!r}")
+                for k in range(len(fields))]
+        m = vals[imach] if imach is not None else None
+        rows.append((lineno, m, vals[ang["alpha"][0]] * ang["alpha"][1],
+                     vals[ang["beta"][0]] * ang["beta"][1], [vals[k] for k in cols]))
     if header is None:
         raise ValueError(f"{path}: no header line (mach, alpha_deg, beta_deg, Cx, ..., Cn)")
     if not rows:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 from sqlalchemy.orm import Session
 
 from services.catalog.blobs.store import BlobStore
@@ -26,9 +28,6 @@ FIGURES = (
 
 def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: str) -> bytes:
     """A study figure of the ensemble's members (``fragmodel.plots.ensemble``) as PNG bytes."""
-    import tempfile
-    from pathlib import Path
-
     if name not in FIGURES:
         raise NotFound(f"no figure named {name!r}; available: {', '.join(FIGURES)}")
     rows, _ = list_members(session=session, conditions=member_conditions(ensemble_id=ensemble.id), limit=None)
@@ -40,38 +39,37 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
         raise NotAvailable(f"figures are not available: {exc}") from None
     results = member_results(ensemble=ensemble, rows=rows)
     title = f"ensemble {ensemble.id} ({len(rows)} members)"
-    with tempfile.TemporaryDirectory(prefix="fragcat-fig-") as tmp:
-        path = Path(tmp) / f"{name}.png"
-        try:
-            if name == "distance_histogram":
-                plots.plot_distance_histogram(
-                    path,
-                    results["distance_m"],
-                    quantiles=(ensemble.summary or {}).get("distance_m"),
+    png = io.BytesIO()  # drawn in memory: the plots write to a binary file-like object
+    try:
+        if name == "distance_histogram":
+            plots.plot_distance_histogram(
+                png,
+                results["distance_m"],
+                quantiles=(ensemble.summary or {}).get("distance_m"),
+                title=title,
+            )
+        elif name == "angular_speed_histogram":
+            plots.plot_angular_speed_histogram(png, results["final_angular_speed_rad_s"], title=title)
+        elif name == "drift_boxplots":
+            if not stations_of(ensemble):
+                raise Conflict("this ensemble has no drift stations (options.drift_stations_m)")
+            plots.plot_drift_boxplots(png, results["station_drift_m"], results.stations_m, title=title)
+        else:
+            hist = [history(blobs=blobs, member=r) for r in rows[:200] if r.history_sha256]
+            if not hist:
+                raise Conflict(
+                    f"the {name} figure needs member histories; run the ensemble with "
+                    "options.history_every > 0"
+                )
+            if name == "trajectories":
+                plots.plot_trajectories(png, [h["position_m"] for h in hist], title=title)
+            else:
+                plots.plot_velocity_distance(
+                    png,
+                    [h["position_m"][:, 0] for h in hist],
+                    [h["velocity_m_s"][:, 0] for h in hist],
                     title=title,
                 )
-            elif name == "angular_speed_histogram":
-                plots.plot_angular_speed_histogram(path, results["final_angular_speed_rad_s"], title=title)
-            elif name == "drift_boxplots":
-                if not stations_of(ensemble):
-                    raise Conflict("this ensemble has no drift stations (options.drift_stations_m)")
-                plots.plot_drift_boxplots(path, results["station_drift_m"], results.stations_m, title=title)
-            else:
-                hist = [history(blobs=blobs, member=r) for r in rows[:200] if r.history_sha256]
-                if not hist:
-                    raise Conflict(
-                        f"the {name} figure needs member histories; run the ensemble with "
-                        "options.history_every > 0"
-                    )
-                if name == "trajectories":
-                    plots.plot_trajectories(path, [h["position_m"] for h in hist], title=title)
-                else:
-                    plots.plot_velocity_distance(
-                        path,
-                        [h["position_m"][:, 0] for h in hist],
-                        [h["velocity_m_s"][:, 0] for h in hist],
-                        title=title,
-                    )
-        except ValueError as exc:  # data the figure cannot show (e.g. no member reached a station)
-            raise Conflict(f"cannot draw {name} for ensemble {ensemble.id}: {exc}") from None
-        return path.read_bytes()
+    except ValueError as exc:  # data the figure cannot show (e.g. no member reached a station)
+        raise Conflict(f"cannot draw {name} for ensemble {ensemble.id}: {exc}") from None
+    return png.getvalue()
