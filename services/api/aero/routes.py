@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import tempfile
-from pathlib import Path
+import io
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, BackgroundTasks, Query, Request, Response
@@ -247,12 +246,10 @@ def get_coefficients(
     row = service.get_database(session=session, fragment_id=fragment_id, aero_database_id=aero_database_id)
     table = service.load_table(blobs=blobs, row=row)
     if format == "csv":
-        with tempfile.TemporaryDirectory(prefix="fragcat-csv-") as tmp:
-            path = Path(tmp) / "table.csv"
-            table.to_csv(path)
-            data = path.read_bytes()
+        data = io.BytesIO()  # written in memory (fragmodel.aero.csvio takes file-like objects)
+        table.to_csv(data)
         return Response(
-            data,
+            data.getvalue(),
             media_type="text/csv",
             headers={"Content-Disposition": f'attachment; filename="aero-database-{row.id}.csv"'},
         )

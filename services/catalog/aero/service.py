@@ -16,8 +16,6 @@
 from __future__ import annotations
 
 import functools
-import tempfile
-from pathlib import Path
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
@@ -205,15 +203,16 @@ def import_csv(
 
     if not data:
         raise Invalid(f"{filename}: empty file", field="file")
-    with tempfile.TemporaryDirectory(prefix="fragcat-csv-") as tmp:
-        path = Path(tmp) / "table.csv"
-        path.write_bytes(data)
-        try:
-            table = CoefficientTable.from_csv(
-                path, mach=mach, reference_area_m2=reference_area_m2, reference_length_m=reference_length_m
-            )
-        except (ValueError, KeyError, UnicodeDecodeError) as exc:
-            raise Invalid(str(exc).replace(str(path), filename), field="file") from None
+    try:  # read from the uploaded bytes; messages name the uploaded file
+        table = CoefficientTable.from_csv(
+            data,
+            name=filename,
+            mach=mach,
+            reference_area_m2=reference_area_m2,
+            reference_length_m=reference_length_m,
+        )
+    except (ValueError, KeyError, UnicodeDecodeError) as exc:
+        raise Invalid(str(exc), field="file") from None
     masses = fragments.science_fragment(fragment=fragment, blobs=None, mesh=False)
     table = table_for_fragment(table, masses, warn=False)  # the warning goes into row.warnings
     digest = input_hash(

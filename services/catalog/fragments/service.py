@@ -81,6 +81,9 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str):
     from fragmodel.geometry import MeshError, load_mesh
 
     safe = _safe_filename(filename)
+    # The one temporary file left in the service: fragmodel.geometry.load_mesh reads a path and
+    # takes the format (STL, OBJ, PLY) from its extension; the upload goes through a file until
+    # it takes bytes and a file type.
     with tempfile.TemporaryDirectory(prefix="fragcat-mesh-") as tmp:
         path = Path(tmp) / safe
         path.write_bytes(data)
