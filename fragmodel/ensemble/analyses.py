@@ -87,7 +87,7 @@ def air_state(environment) -> tuple[float, float]:
     return float(st["density_kg_m3"]), float(st["speed_of_sound_m_s"])
 
 
-def drag_by_mach(aero) -> dict:
+def drag_by_mach(aero) -> dict | None:
     """Mean (eq. C.1), minimum and maximum drag coefficient at each Mach of a model.
 
     Returns

@@ -150,7 +150,7 @@ class MemberResults:
             cols[name] = np.concatenate(arrs, axis=0)
         hist = None
         if all(p.histories is not None for p in parts):
-            hist = [h for p in parts for h in p.histories]
+            hist = [h for p in parts for h in (p.histories or [])]
         return MemberResults(cols, stations, hist)
 
     # ------------------------------------------------------------------ export

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import BinaryIO, Literal
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -79,7 +79,8 @@ class FigureStyle:
 STYLE = FigureStyle()
 
 
-def _figure(double: bool = False, style: FigureStyle = STYLE, layout: str | None = "constrained") -> Figure:
+def _figure(double: bool = False, style: FigureStyle = STYLE,
+            layout: Literal["constrained"] | None = "constrained") -> Figure:
     """A figure of the style's fixed size; ``layout="constrained"`` keeps two-line tick labels and
     axis labels inside it (3D axes use ``None``: constrained layout does not handle them)."""
     fig = Figure(figsize=style.double_in if double else style.single_in, dpi=style.dpi, layout=layout)
@@ -197,7 +198,7 @@ def _log_ticks(axis, lo: float, hi: float) -> None:
     subs = (1.0, 2.0, 5.0) if hi - lo <= 2.5 else (1.0,)
     axis.set_major_locator(LogLocator(base=10.0, subs=subs))
     axis.set_major_formatter(FuncFormatter(_sci))
-    axis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(2, 10)))
+    axis.set_minor_locator(LogLocator(base=10.0, subs=tuple(float(k) for k in range(2, 10))))
     axis.set_minor_formatter(NullFormatter())
 
 
@@ -374,7 +375,8 @@ def _omega_axes(fig, om, e, labels, title: str, style: FigureStyle):
         w = w * RAD_S_TO_DEG_S / 1e3
         lab = labels[k] if labels is not None else None
         # spin-precession members drawn last (on top of the grey ones)
-        ax.plot(w[:, 0], w[:, 1], w[:, 2], lw=0.6, alpha=0.8, color=colors.get(lab, style.member_color),
+        color = style.member_color if lab is None else colors.get(lab, style.member_color)
+        ax.plot(w[:, 0], w[:, 1], w[:, 2], lw=0.6, alpha=0.8, color=color,
                 zorder=1 if lab == "other" else 2)
         if w.size:
             norms.append(np.linalg.norm(w, axis=1))

@@ -21,6 +21,8 @@ __all__ = ["orientation_figures", "spin_figures", "size_figures"]
 
 def orientation_figures(cfg, out: Path, res: MemberResults, one, mass, s: dict) -> dict:
     """Figures 5-2 to 5-7 and the convergence figure of the orientation ensemble; {name: path}."""
+    if res.histories is None:
+        raise ValueError("the orientation figures need the members' histories (history_every > 0)")
     figs = {}
     k = min(cfg.trajectories_plotted, len(res))
     hist = res.histories[:k]

@@ -250,7 +250,7 @@ def _run_rows(summary: dict) -> list[tuple[str, str]]:
     """The 'what was run' table: fragment, model, initial conditions, stops, cases, seed, time."""
     fr = summary["fragment"]
     cases = summary.get("cases") or {}
-    first = next(iter(cases.values()), {}) if cases else {}  # an ensemble tree (fragmodel.schema)
+    first: dict = next(iter(cases.values()), {}) if cases else {}  # an ensemble tree (fragmodel.schema)
     rows: list[tuple[str, str]] = [("study file", f"{summary.get('source')}")]
     L = fr.get("characteristic_length_m")
     rows.append(

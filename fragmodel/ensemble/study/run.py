@@ -152,6 +152,8 @@ def _compute_study(cfg: StudyConfig, out_dir, workers, progress, say):
         )
         orient_spec = spec_for(conf, "orientation")
         orient = _run_cases([orient_spec], None, None, workers, progress, info, say, decisions, tum_opt)[0]
+        if orient.histories is None:  # flown with history_every >= 1 above
+            raise RuntimeError("the orientation ensemble came back without histories")
         orient.histories = [_decimate(h, cfg.history_points) for h in orient.histories]
         parts.append(orient.with_case("orientation", "orientation"))
         summary["orientation_study"] = _orientation_summary(cfg, orient, one, tum_opt)
