@@ -35,7 +35,7 @@ from tests.worker.conftest import Fleet, wait_until  # noqa: E402
 
 FLIGHT = {
     "stop": {"horizontal_speed_m_s": 1000.0},
-    "options": {"integrator": {"method": "rk4", "dt_s": 1e-5}},
+    "integrator": {"method": "rk4", "dt_s": 1e-5},
 }
 
 
@@ -117,13 +117,7 @@ def main() -> int:
                         blobs=blobs,
                         fragment_id=fid,
                         aero_database_id=aid,
-                        n=batch * 4,
-                        seed=seed,
-                        stop=FLIGHT["stop"],
-                        options=FLIGHT["options"],
-                        sampling=None,
-                        aero_model=None,
-                        label="bench",
+                        tree={"n": batch * 4, "seed": seed, "label": "bench", **FLIGHT},
                         max_members=100_000,
                         batch_size=batch,
                     )

@@ -143,12 +143,11 @@ def main() -> int:
         with session_scope(url) as s:
             table = aero.load_table(blobs=blobs, row=s.get(AeroDatabase, aid))
         stop = {"horizontal_speed_m_s": 1000.0}
-        sampling = {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 1000.0}}
+        spin = {"kind": "uniform", "low": 0.0, "high": 1000.0}  # angular_speed_deg_s
         direct, service_t = [], []
         for r in range(args.repeats):
-            spec = build_spec(
-                science_fragment=science, table=table, n=args.members, seed=r, stop=stop, sampling=sampling
-            )
+            tree = {"n": args.members, "seed": r, "stop": stop, "angular_speed_deg_s": spin, "label": "bench"}
+            spec = build_spec(science_fragment=science, table=table, tree={**tree, "aero": {"kind": "table"}})
             t0 = time.perf_counter()
             run_members(spec, workers=args.workers, progress=False)
             direct.append(time.perf_counter() - t0)
@@ -159,13 +158,7 @@ def main() -> int:
                     blobs=blobs,
                     fragment_id=fid,
                     aero_database_id=aid,
-                    n=args.members,
-                    seed=r,
-                    stop=stop,
-                    options=None,
-                    sampling=sampling,
-                    aero_model=None,
-                    label="bench",
+                    tree=tree,
                     max_members=10_000,
                     batch_size=settings.ensemble_batch_size,
                 )

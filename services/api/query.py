@@ -227,7 +227,7 @@ def to_bytes(rows: list[dict], fmt: str) -> bytes:
 
 
 def _air_density(spec: dict) -> float:
-    env = (spec.get("config") or {}).get("environment") or {}
+    env = spec.get("environment") or {}
     p, t, r = (
         env.get("pressure_pa", 101325.0),
         env.get("temperature_k", 298.0),
@@ -256,13 +256,13 @@ def one_dof_inputs(client, row: dict) -> dict | None:
     if not cd_area:
         return None
     v0 = float(np.linalg.norm((spec.get("initial") or {}).get("velocity_m_s") or [2500.0, 0, 0]))
-    stops = (spec.get("config") or {}).get("stops") or {}
+    stops = spec.get("stop") or {}
     v_stop = stops.get("horizontal_speed_m_s") or stops.get("speed_m_s")
     return {
         "b_over_m": 0.5 * rho * cd_area / row["mass_kg"],
         "v0_m_s": v0,
         "v_stop_m_s": float(v_stop) if v_stop else None,
-        "stations_m": list((spec.get("config") or {}).get("drift_stations_m") or []),
+        "stations_m": list((spec.get("output") or {}).get("drift_stations_m") or []),
     }
 
 

@@ -33,8 +33,8 @@ def _body(fragment, **over):
         "n": 20,
         "seed": 7,
         "stop": STOP,
-        "sampling": {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 2000.0}},
-        "options": {"drift_stations_m": [20.0, 50.0], "history_every": 20},
+        "angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 2000.0},
+        "output": {"drift_stations_m": [20.0, 50.0], "history_every": 20},
     }
     body.update(over)
     return body
@@ -160,18 +160,18 @@ def test_extension_keeps_the_first_members(client, fragment):
 @pytest.mark.parametrize(
     "over, status, needle",
     [
-        ({"n": 0}, 422, "n must be"),
+        ({"n": 0}, 422, "n"),
         ({"n": 10_000}, 422, "maximum"),
         ({"stop": {}}, 422, "stop"),
-        ({"stop": {"warp": 9}}, 422, "unknown stop key(s) ['warp']; allowed: horizontal_speed_m_s"),
-        ({"sampling": {"angular_speed_deg_s": {"kind": "banana"}}}, 422, "kind"),
+        ({"stop": {"warp": 9}}, 422, "stop.warp"),
+        ({"angular_speed_deg_s": {"kind": "banana"}}, 422, "kind"),
         ({"aero": None}, 422, "aero"),
-        ({"options": {"drift_station_m": [10.0]}}, 422, "drift_station_m"),
-        ({"sampling": {"initial": {"speed": 3}}}, 422, "sampling.initial"),
-        ({"options": {"environment": {"temperature": 300}}}, 422, "temperature"),
-        ({"options": {"drift_stations_m": "far"}}, 422, "drift_stations_m"),
-        ({"options": {"history_every": "often"}}, 422, "often"),
-        ({"sampling": {"speed_sigma_m_s": "lots"}}, 422, "speed_sigma_m_s"),
+        ({"output": {"drift_station_m": [10.0]}}, 422, "drift_station_m"),
+        ({"initial": {"speed": 3}}, 422, "initial.speed"),
+        ({"environment": {"temperature": 300}}, 422, "temperature"),
+        ({"output": {"drift_stations_m": "far"}}, 422, "drift_stations_m"),
+        ({"output": {"history_every": "often"}}, 422, "history_every"),
+        ({"speed_sigma_m_s": "lots"}, 422, "speed_sigma_m_s"),
         ({"stop": {"time_s": [1, 2]}}, 422, "time_s"),
         ({"fragment_id": 999999}, 404, "fragment"),
         ({"aero": None, "aero_database_id": 999999}, 404, "aero database"),
@@ -217,7 +217,7 @@ def test_list_ensembles_and_unknown_members(client, fragment, done_ensemble):
 
 
 def test_figures_and_history_that_need_missing_data(client, fragment):
-    r = client.post("/ensembles", json=_body(fragment, n=3, seed=21, options={}))
+    r = client.post("/ensembles", json=_body(fragment, n=3, seed=21, output={}))
     e = wait_for(client, r.json()["url"])
     assert e["status"] == "done"
     for name in ("drift_boxplots", "trajectories", "velocity_distance"):

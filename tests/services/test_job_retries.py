@@ -66,9 +66,9 @@ def test_a_missing_blob_fails_the_job_at_once_naming_it(iso, tmp_path):  # noqa:
         db, _ = aero.import_csv(session=s, blobs=blobs, fragment=frag, data=csv_path.read_bytes())
         sha = db.table_sha256
         row, _, ids = ensembles.create_ensemble(
-            session=s, blobs=blobs, fragment_id=frag.id, aero_database_id=db.id, n=4, seed=77,
-            stop={"horizontal_speed_m_s": 2000.0}, options=None, sampling=None, aero_model=None,
-            label="lost", max_members=10, batch_size=4,
+            session=s, blobs=blobs, fragment_id=frag.id, aero_database_id=db.id,
+            tree={"n": 4, "seed": 77, "stop": {"horizontal_speed_m_s": 2000.0}, "label": "lost"},
+            max_members=10, batch_size=4,
         )
         eid = row.id
     (Path(iso.blob_location) / sha[:2] / sha[2:]).unlink()  # the blob store lost the table

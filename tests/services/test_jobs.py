@@ -70,20 +70,20 @@ def _ensemble(settings, n=8, seed=1, corrupt=False, name="jobs", require_new=Tru
             blobs=blobs,
             fragment_id=frag.id,
             aero_database_id=None,
-            n=n,
-            seed=seed,
-            stop={"horizontal_speed_m_s": 2000.0},
-            options=None,
-            sampling=None,
-            aero_model={"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4},
-            label=name,
+            tree={
+                "n": n,
+                "seed": seed,
+                "stop": {"horizontal_speed_m_s": 2000.0},
+                "aero": {"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4},
+                "label": name,
+            },
             max_members=1000,
             batch_size=settings.ensemble_batch_size,
         )
         assert created or not require_new
         if corrupt:
             spec = dict(row.spec)
-            spec["config"] = {**spec["config"], "stops": {}}
+            spec["stop"] = {}  # no stop condition: the batch cannot decode the stored tree
             row.spec = spec
         return row.id, ids
 
@@ -170,7 +170,7 @@ def test_permanent_failure_marks_job_and_ensemble_failed(iso):
     with session_scope(iso.database_url_value) as s:
         job = s.get(Job, ids[0])
     assert job.status == "failed" and job.attempts == 1, "bad input is not retried"
-    assert "ValueError" in job.error
+    assert "SchemaError" in job.error, job.error  # a ValueError naming the field: bad input
 
 
 def test_exhausted_attempts_are_failed_by_the_reaper(iso):

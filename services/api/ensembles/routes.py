@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import logging
 import tempfile
 from pathlib import Path
 from typing import Annotated, Literal
@@ -38,8 +39,26 @@ from services.catalog.ensembles.figures import FIGURES
 from services.catalog.ensembles.members import MEMBER_SORTABLE
 
 router = APIRouter(tags=["ensembles"])
+log = logging.getLogger("fragcat.api")
 
 _404 = {404: {"model": ErrorBody}}
+
+
+_v1_logged = False
+
+
+def _deprecated_v1_body(response: Response) -> None:
+    """A v1 body (``sampling`` / ``options``) was translated: say so in the response
+    (``Deprecation: true``) and, once per process, in the log."""
+    global _v1_logged
+    response.headers["Deprecation"] = "true"
+    if not _v1_logged:
+        _v1_logged = True
+        log.warning(
+            "POST /ensembles got a v1 body (stop/sampling/options): translated by "
+            "fragmodel.schema.upgrade; send the ensemble tree (initial, stop, environment, integrator, "
+            "output, aero) instead (logged once per process)"
+        )
 
 
 @router.post(
@@ -69,16 +88,12 @@ def create_ensemble(
         blobs=blobs,
         fragment_id=body.fragment_id,
         aero_database_id=body.aero_database_id,
-        n=body.n,
-        seed=body.seed,
-        stop=body.stop,
-        options=body.options,
-        sampling=body.sampling,
-        aero_model=body.aero.model_dump() if body.aero is not None else None,
-        label=body.label,
+        tree=body.tree(),
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
     )
+    if body.was_v1_body:
+        _deprecated_v1_body(response)
     return queued(
         EnsemblePublic.of,
         row,

@@ -3,66 +3,111 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, create_model, model_validator
+from pydantic_core import PydanticCustomError
 
+from services.api.ensembles.spec_models import TREE_FIELDS, AeroModel
 from services.api.fragments.schemas import FragmentPublic
 
-
-class ConstantDragModel(BaseModel):
-    """Orientation-independent drag (report Appendix C): no side force, no moment."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    kind: Literal["constant_drag"]
-    cd: Annotated[float, Field(ge=0, allow_inf_nan=False, description="drag coefficient")]
-    reference_area_m2: Annotated[float, Field(gt=0, allow_inf_nan=False, description="m^2")]
-
-
-class NoAeroModel(BaseModel):
-    """No aerodynamic loads (a vacuum flight)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    kind: Literal["none"]
-
-
-AeroModel = Annotated[ConstantDragModel | NoAeroModel, Field(discriminator="kind")]
 #: Integers are strict: ``true`` or ``"10"`` is refused, not read as 1 or 10.
 StrictId = Annotated[int, Field(ge=1, le=2**31 - 1, strict=True)]
+#: Keys only the v1 body had (``sampling``: the initial conditions, ``options``: the flight
+#: configuration); a body with one of them is a v1 body, translated by ``fragmodel.schema.upgrade``.
+V1_BODY_KEYS = ("sampling", "options")
+_IDS = ("fragment_id", "aero_database_id")
 
 
-class EnsembleCreate(BaseModel):
-    """A Monte Carlo ensemble of one fragment.
+def is_v1_body(data) -> bool:
+    return isinstance(data, dict) and any(k in data for k in V1_BODY_KEYS)
 
-    ``stop`` holds the stop conditions (``horizontal_speed_m_s``, ``speed_m_s``, ``distance_m``,
-    ``ground``, ``time_s``; the first reached wins). ``sampling`` the initial-condition
-    distributions, merged over the defaults (``initial.velocity_m_s`` = (2500, 0, 0) m/s,
-    uniform random attitude): ``initial`` {position_m, velocity_m_s, quaternion,
-    omega_body_rad_s}, ``attitude`` (uniform | fixed), ``angular_speed_deg_s`` (a number or
-    {"kind": "uniform", "low": .., "high": ..}, ...), ``speed_sigma_m_s``, ``direction_cone_deg``,
-    ``scale``. ``options`` the flight configuration merged over the defaults: ``environment``,
-    ``integrator``, ``rate_damping``, ``drift_stations_m`` (m), ``history_every`` (0: no history).
-    """
+
+def upgrade_v1_body(data: dict) -> dict:
+    """The v2 body of a v1 ``POST /ensembles`` body (``stop`` / ``sampling`` / ``options`` /
+    ``aero``): ``fragmodel.schema.upgrade`` on the tree part, the ids kept as they are."""
+    from fragmodel import schema
+
+    tree = schema.upgrade(dict(data))  # the ids pass through; a table's aero becomes kind table
+    tree.pop("version", None)
+    if tree.get("aero_database_id") is not None and tree.get("aero") == {"kind": "table"}:
+        del tree["aero"]  # the v1 body had no aero with a table: the same request as none given
+    return tree
+
+
+def _schema_error(exc) -> PydanticCustomError:
+    return PydanticCustomError("ensemble_tree", "{message}", {"message": str(exc), "path": exc.path})
+
+
+class _EnsembleCreateBase(BaseModel):
+    """The behaviour of :class:`EnsembleCreate` (its fields are the tree's, made below)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    fragment_id: StrictId
-    aero_database_id: StrictId | None = Field(
-        None, description="a ready coefficient table of the fragment (or give aero, not both)"
-    )
-    aero: AeroModel | None = Field(
-        None,
-        description="analytic model instead of a table: {'kind': 'constant_drag', "
-        "'cd': 1.2, 'reference_area_m2': 3e-4} or {'kind': 'none'}",
-    )
-    n: int = Field(strict=True, description="number of members (1 to the service's maximum)")
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1, strict=True)] = 0
-    stop: dict[str, Any]
-    sampling: dict[str, Any] = Field(default_factory=dict)
-    options: dict[str, Any] = Field(default_factory=dict)
-    label: Annotated[str, Field(max_length=100)] = "ensemble"
+    _v1_body: bool = PrivateAttr(default=False)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _accept_v1_body_and_check_with_the_codec(cls, data, handler):
+        """A v1 body is translated first (``Deprecation``); then the codec of
+        ``fragmodel.schema`` checks the tree, so a refused field is named by its path with the
+        codec's message (unknown keys with "did you mean ...?"); then the models check it too."""
+        from fragmodel import schema
+
+        v1 = is_v1_body(data)
+        if isinstance(data, dict):
+            if "aero" in data and data["aero"] is None:
+                data = {k: v for k, v in data.items() if k != "aero"}  # null: not given
+            try:
+                if v1:
+                    data = upgrade_v1_body(data)
+                schema.decode_ensemble({k: v for k, v in data.items() if k not in _IDS}, where="ensemble")
+            except schema.SchemaError as exc:
+                raise _schema_error(exc) from None
+        model = handler(data)
+        model._v1_body = v1
+        return model
+
+    @property
+    def was_v1_body(self) -> bool:
+        """True when the request came in the deprecated v1 shape (``sampling`` / ``options``)."""
+        return self._v1_body
+
+    def tree(self) -> dict:
+        """The ensemble tree of the body (the fields given; the codec fills in the defaults)."""
+        return self.model_dump(mode="json", exclude_unset=True, exclude=set(_IDS))
+
+
+_BODY_FIELDS = {k: v for k, v in TREE_FIELDS.items() if k not in ("version", "aero")}
+#: A Monte Carlo ensemble of one fragment (the ``POST /ensembles`` body).
+EnsembleCreate = create_model(
+    "EnsembleCreate",
+    __base__=_EnsembleCreateBase,
+    __doc__="""A Monte Carlo ensemble of one fragment: ``fragment_id``, ``aero_database_id`` (a ready
+coefficient table of the fragment) and the ensemble tree of ``fragmodel.schema`` (the names of a
+study TOML's ``[ensemble]`` and of the stored ``spec``, units in the names): ``n``, ``seed``,
+``label``, the sampling of the initial conditions (``attitude``, ``angular_speed_deg_s``,
+``speed_sigma_m_s``, ``direction_cone_deg``, ``scale``), ``initial``, ``stop``, ``environment``,
+``integrator``, ``output`` and ``aero`` (an analytic model; with ``aero_database_id`` omitted or
+``{"kind": "table", "rate_damping": true}``). Deprecated but accepted: the v1 body (``stop``,
+``sampling``, ``options``, ``aero``), translated by ``fragmodel.schema.upgrade`` (the response then
+carries ``Deprecation: true``).""",
+    fragment_id=(StrictId, Field(..., description="the fragment")),
+    aero_database_id=(
+        StrictId | None,
+        Field(None, description="a ready coefficient table of the fragment (or an analytic aero, not both)"),
+    ),
+    **_BODY_FIELDS,
+    aero=(
+        AeroModel | None,
+        Field(
+            None,
+            description="aerodynamic model: {'kind': 'constant_drag', 'cd': 1.2, 'reference_area_m2': 3e-4}, "
+            "{'kind': 'none'}, or with aero_database_id {'kind': 'table', 'rate_damping': true} (omitted "
+            "with aero_database_id: the table without rate damping)",
+        ),
+    ),
+)
 
 
 class EnsembleExtend(BaseModel):
@@ -99,13 +144,18 @@ class EnsemblePublic(BaseModel):
         "station_not_reached, stop_distance_not_reached, tumbling_not_classified, and the table's own "
         "(source: aero_database); empty when there is nothing to say",
     )
-    spec: dict
+    spec: dict = Field(
+        description="the stored ensemble tree (fragmodel.schema, version 2): every field of the "
+        "request with its default filled in, the table's identity in aero; n = members requested"
+    )
     input_hash: str
     url: str
     members_url: str
 
     @classmethod
     def of(cls, row) -> EnsemblePublic:
+        from services.catalog.ensembles.spec import stored_tree
+
         url = f"/ensembles/{row.id}"
         return cls(
             id=row.id,
@@ -129,7 +179,7 @@ class EnsemblePublic(BaseModel):
             final_angular_speed_p95_rad_s=row.final_angular_speed_p95_rad_s,
             summary=row.summary,
             warnings=row.warnings or [],
-            spec={**row.spec, "n": row.n_requested},
+            spec=stored_tree(row),
             input_hash=row.input_hash,
             url=url,
             members_url=url + "/members",

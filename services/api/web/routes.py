@@ -222,11 +222,11 @@ def fragment_page(fragment_id: Id, session: SessionDep, _read: ReadAccess) -> HT
     ens_items = []
     for e in ens_rows:
         pub = EnsemblePublic.of(e)
-        config = (pub.spec or {}).get("config") or {}
+        output = (pub.spec or {}).get("output") or {}  # the v2 ensemble tree's output section
         figures = ["distance_histogram", "angular_speed_histogram"]
-        if config.get("drift_stations_m"):
+        if output.get("drift_stations_m"):
             figures.append("drift_boxplots")
-        if config.get("history_every"):
+        if output.get("history_every"):
             figures += ["trajectories", "velocity_distance"]
         ens_items.append(
             {

@@ -18,7 +18,7 @@ from services.catalog.ensembles.models import Ensemble
 from services.catalog.ensembles.spec import build_spec
 from services.catalog.errors import Conflict, Invalid, NotFound
 from services.catalog.fragments import service as fragments
-from services.catalog.hashing import input_hash
+from services.catalog.hashing import ensemble_input_hash, input_hash
 from services.catalog.jobs import service as jobs
 
 
@@ -55,21 +55,24 @@ def create_ensemble(
     blobs: BlobStore,
     fragment_id: int,
     aero_database_id: int | None,
-    n: int,
-    seed: int,
-    stop: dict,
-    options: dict | None,
-    sampling: dict | None,
-    aero_model: dict | None,
-    label: str,
+    tree: dict,
     max_members: int,
     batch_size: int,
 ) -> tuple[Ensemble, bool, list[int]]:
-    """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``."""
+    """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``.
+
+    ``tree``: the ensemble tree of ``fragmodel.schema`` (the ``POST /ensembles`` body without the
+    ids; the codec fills in the defaults). With ``aero_database_id`` its ``aero`` is omitted or
+    ``{"kind": "table", "rate_damping": ...}``; without, an analytic model.
+    """
+    tree = dict(tree)
+    n = tree.get("n")
     _check_n(n, max_members, "n")
-    if aero_database_id is not None and aero_model is not None:
+    aero_model = tree.get("aero")
+    kind = aero_model.get("kind") if isinstance(aero_model, dict) else None
+    if aero_database_id is not None and aero_model is not None and kind != "table":
         raise Invalid(
-            "give aero_database_id (a coefficient table) or aero (an analytic model), not both",
+            "give aero_database_id (a coefficient table) or an analytic aero model, not both",
             field="aero",
         )
     fragment = fragments.get_fragment(session=session, fragment_id=fragment_id)
@@ -83,7 +86,8 @@ def create_ensemble(
             )
         table = aero.load_table(blobs=blobs, row=db)  # Conflict (409) while not ready
         aero_hash = db.input_hash
-    elif aero_model is None:
+        tree["aero"] = {"kind": "table", **(aero_model or {})}
+    elif aero_model is None or kind == "table":
         raise Invalid(
             "give aero_database_id (a coefficient table) or an analytic aero model "
             "({'kind': 'constant_drag', 'cd': ..., 'reference_area_m2': ...} or {'kind': 'none'})",
@@ -93,32 +97,22 @@ def create_ensemble(
     # re-validated here (a repeat submission finds its row by the hash below, in milliseconds);
     # the batch jobs fly the full fragment.
     science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=False)
-    hashed = {"fragment": fragment.input_hash, "aero": aero_hash}
+    moved_from = None
     if table is not None:
         from fragmodel.aero import table_for_fragment
 
         table = table_for_fragment(table, science, warn=False)
+        # Flown with its moments moved to the centre of mass (issue 9): not the same computation
+        # as an ensemble stored before, which flew the file's moments as they were.
         moved_from = table.flags.get("moments_transferred_from_m")
-        if moved_from is not None:
-            # Flown with its moments moved to the centre of mass (issue 9): not the same computation
-            # as an ensemble stored before, which flew the file's moments as they were.
-            hashed["moments_transferred_from_m"] = moved_from
-    try:
-        spec = build_spec(
-            science_fragment=science,
-            table=table,
-            n=n,
-            seed=seed,
-            stop=stop,
-            options=options,
-            sampling=sampling,
-            aero_model=aero_model,
-            label=label,
-        )
-    except (ValueError, TypeError) as exc:  # TypeError: a field of the wrong type
-        raise Invalid(str(exc), field="spec") from None
-    spec_dict = spec.to_dict()
-    digest = input_hash("ensemble", {**hashed, "spec": spec_dict})
+    spec = build_spec(science_fragment=science, table=table, tree=tree)  # Invalid naming the field
+    spec_dict = spec.to_dict()  # the canonical v2 tree: what is stored and hashed
+    digest = ensemble_input_hash(
+        fragment_hash=fragment.input_hash,
+        aero_hash=aero_hash,
+        tree=spec_dict,
+        moments_transferred_from_m=moved_from,
+    )
     existing = session.scalar(select(Ensemble).where(Ensemble.input_hash == digest))
     if existing is not None:
         return existing, False, []
@@ -126,8 +120,8 @@ def create_ensemble(
         fragment_id=fragment.id,
         aero_database_id=aero_database_id,
         spec=spec_dict,
-        root_seed=seed,
-        n_requested=n,
+        root_seed=spec.seed,
+        n_requested=spec.n,
         n_done=0,
         status="queued",
         input_hash=digest,
@@ -136,7 +130,7 @@ def create_ensemble(
     row, created = add_unless_hashed(session, row, Ensemble)
     if not created:
         return row, False, []
-    return row, True, _enqueue_batches(session=session, ensemble=row, start=0, stop=n, batch=batch_size)
+    return row, True, _enqueue_batches(session=session, ensemble=row, start=0, stop=spec.n, batch=batch_size)
 
 
 def extend_ensemble(

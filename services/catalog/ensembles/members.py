@@ -100,7 +100,7 @@ def get_member(*, session: Session, ensemble_id: int, member_index: int) -> Traj
 
 
 def stations_of(ensemble: Ensemble) -> list[float]:
-    return [float(x) for x in ensemble.spec.get("config", {}).get("drift_stations_m", [])]
+    return [float(x) for x in ensemble.spec.get("output", {}).get("drift_stations_m", [])]
 
 
 #: Where each vector column of ``fragmodel.ensemble.results.MEMBER_COLUMNS`` is stored in a

@@ -1,13 +1,11 @@
-"""The ensemble specification of the API: ``build_spec`` (the API's pieces -> a validated
-``fragmodel.ensemble.EnsembleSpec``), ``check_flight`` (flights that are valid numbers but cannot
-give a useful answer) and ``_science`` (the ``EnsembleSpec`` of a stored ensemble, with its
-fragment and coefficient table read back from the catalogue).
+"""The ensemble specification of the API: ``build_spec`` (an ensemble tree, the ``POST /ensembles``
+body without the ids -> a validated ``fragmodel.ensemble.EnsembleSpec``, decoded by
+``fragmodel.schema``), ``check_flight`` (the service's rules: flights that are valid numbers but
+cannot give a useful answer), ``stored_tree`` (a stored spec as the v2 tree) and ``_science`` (the
+``EnsembleSpec`` of a stored ensemble, with its fragment and coefficient table read back).
 """
 
 from __future__ import annotations
-
-import copy
-import dataclasses
 
 import numpy as np
 from sqlalchemy.orm import Session
@@ -20,100 +18,36 @@ from services.catalog.errors import Invalid
 from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment
 
-#: Keys accepted in the API's ``options`` (FlightConfig), ``sampling`` and ``sampling.initial``.
-OPTION_KEYS = ("environment", "integrator", "rate_damping", "drift_stations_m", "history_every")
-SAMPLING_KEYS = (
-    "initial",
-    "attitude",
-    "angular_speed_deg_s",
-    "speed_sigma_m_s",
-    "direction_cone_deg",
-    "scale",
-)
-INITIAL_KEYS = ("position_m", "velocity_m_s", "quaternion", "omega_body_rad_s")
 
+def build_spec(*, science_fragment, table, tree: dict):
+    """A validated ``fragmodel.ensemble.EnsembleSpec`` from an ensemble tree (the body of
+    ``POST /ensembles`` without ``fragment_id`` / ``aero_database_id``).
 
-def _check_keys(d, allowed: tuple, where: str) -> None:
-    if not isinstance(d, dict):
-        raise ValueError(f"{where} must be an object")
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown {where} key(s) {unknown}; allowed: {', '.join(allowed)}")
-
-
-def _deep_merge(base: dict, over: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _deep_merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
-
-
-def build_spec(
-    *,
-    science_fragment,
-    table,
-    n: int,
-    seed: int,
-    stop: dict,
-    options: dict | None = None,
-    sampling: dict | None = None,
-    aero_model: dict | None = None,
-    label: str = "ensemble",
-):
-    """A validated ``fragmodel.ensemble.EnsembleSpec`` from the API's pieces.
-
-    ``stop`` are the StopConditions fields, ``options`` the rest of the FlightConfig (environment,
-    integrator, rate_damping, drift_stations_m, history_every) merged over the defaults,
-    ``sampling`` the initial-condition distributions (initial, attitude, angular_speed_deg_s,
-    speed_sigma_m_s, direction_cone_deg, scale) merged over the spec's defaults, ``aero_model``
-    an analytic model dict when there is no table. A ValueError names what is wrong.
+    The tree is decoded by ``fragmodel.schema`` (the one codec of the TOML ``[ensemble]``, the API
+    body and the stored spec: defaults filled in, units in the names); ``table`` is the ensemble's
+    coefficient table (its identity goes into ``aero``) or None for an analytic ``aero``. Raises
+    :class:`~services.catalog.errors.Invalid` (HTTP 422) whose ``field`` is the path of the
+    offending field in the body (``stop.speed_m_s``, ``initial.velocity_m_s[2]``).
     """
-    from fragmodel.ensemble.spec import EnsembleSpec
-    from fragmodel.flight.api import ConstantDrag, FlightConfig, NoAero, StopConditions
+    from fragmodel import schema
 
-    if not isinstance(stop, dict):
-        raise ValueError("stop must be an object of stop conditions")
-    _check_keys(options or {}, OPTION_KEYS, "options")
-    _check_keys(sampling or {}, SAMPLING_KEYS, "sampling")
-    if isinstance((sampling or {}).get("initial"), dict):
-        _check_keys(sampling["initial"], INITIAL_KEYS, "sampling.initial")
-    _check_keys(stop, tuple(f.name for f in dataclasses.fields(StopConditions)), "stop")
-    for key, value in stop.items():  # strict: "10" or true is not a speed
-        if key == "ground":
-            ok = isinstance(value, bool)
-        else:
-            ok = value is None or (isinstance(value, int | float) and not isinstance(value, bool))
-        if not ok:
-            want = "true or false" if key == "ground" else "a number (or null)"
-            raise Invalid(f"stop.{key} must be {want}, got {value!r}", field=f"stop.{key}")
     try:
-        stops = StopConditions(**stop)
-    except TypeError as exc:
-        raise ValueError(f"stop: {exc}") from None
-    if table is None:
-        am = aero_model or {"kind": "none"}
-        aero_obj = (
-            ConstantDrag(am.get("cd"), am.get("reference_area_m2"))
-            if am.get("kind") == "constant_drag"
-            else NoAero()
-        )
-    else:
-        aero_obj = table
-    default = EnsembleSpec(
-        fragment=science_fragment, aero=aero_obj, config=FlightConfig(stops=stops), n=n, seed=seed
-    ).to_dict()
-    d = _deep_merge(default, sampling or {})
-    d["config"] = _deep_merge(default["config"], options or {})
-    d["config"]["stops"] = {**default["config"]["stops"], **stop}
-    if table is None and aero_model is not None:
-        d["aero"] = aero_model
-    d.update({"n": n, "seed": seed, "label": label})
-    spec = EnsembleSpec.from_dict(d, science_fragment, table)
+        canonical = schema.decode_ensemble(tree, where="")
+        spec = schema.ensemble_spec(canonical, science_fragment, table)
+    except schema.SchemaError as exc:
+        raise Invalid(str(exc), field=exc.path or None) from None
+    except (ValueError, TypeError) as exc:  # a rule of the science types the table does not state
+        raise Invalid(str(exc), field="spec") from None
     check_flight(spec)
     return spec
+
+
+def stored_tree(ensemble: Ensemble) -> dict:
+    """The stored spec of ``ensemble`` as a v2 ensemble tree (``fragmodel.schema.upgrade``: a
+    row not yet migrated still reads as v2), with ``n`` the members requested so far."""
+    from fragmodel import schema
+
+    return {**schema.upgrade(dict(ensemble.spec)), "n": int(ensemble.n_requested)}
 
 
 #: Largest fixed RK4 step accepted (s): 100 times the report's 1e-5 s. A 2.5 km/s fragment moves
@@ -132,13 +66,13 @@ def check_flight(spec) -> None:
     if stops.speed_m_s is not None and stops.speed_m_s >= speed0:
         raise Invalid(
             f"stop.speed_m_s={stops.speed_m_s:g} m/s is not below the initial speed {speed0:g} m/s "
-            "(sampling.initial.velocity_m_s): every member would stop at once",
+            "(initial.velocity_m_s): every member would stop at once",
             field="stop.speed_m_s",
         )
     if stops.horizontal_speed_m_s is not None and stops.horizontal_speed_m_s >= v0[0]:
         raise Invalid(
             f"stop.horizontal_speed_m_s={stops.horizontal_speed_m_s:g} m/s is not below the initial "
-            f"horizontal (x) speed {v0[0]:g} m/s (sampling.initial.velocity_m_s): every member would "
+            f"horizontal (x) speed {v0[0]:g} m/s (initial.velocity_m_s): every member would "
             "stop at once",
             field="stop.horizontal_speed_m_s",
         )
@@ -146,15 +80,15 @@ def check_flight(spec) -> None:
     if integ.method == "rk4":
         if integ.dt_s > MAX_RK4_DT_S:
             raise Invalid(
-                f"options.integrator.dt_s={integ.dt_s:g} s is above the largest accepted RK4 step "
+                f"integrator.dt_s={integ.dt_s:g} s is above the largest accepted RK4 step "
                 f"{MAX_RK4_DT_S:g} s (the report uses 1e-5 s)",
-                field="options.integrator.dt_s",
+                field="integrator.dt_s",
             )
         if stops.time_s is not None and integ.dt_s > stops.time_s:
             raise Invalid(
-                f"options.integrator.dt_s={integ.dt_s:g} s is longer than the whole flight "
+                f"integrator.dt_s={integ.dt_s:g} s is longer than the whole flight "
                 f"(stop.time_s={stops.time_s:g} s)",
-                field="options.integrator.dt_s",
+                field="integrator.dt_s",
             )
 
 

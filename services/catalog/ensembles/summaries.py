@@ -46,7 +46,8 @@ def warnings_of(
     columns : mapping with ``stop_reason (n,)``, ``mach_clamped_evaluations (n,)``,
         ``station_drift_m (n, k)`` (NaN where a member stopped before the station) and
         ``tumbling (n,)`` ("" when not classified): a ``MemberResults`` or its ``columns``
-    spec : the ensemble's stored spec (its ``config``: stops, drift stations, history_every)
+    spec : the ensemble's stored spec, the v2 tree (its ``stop``, ``output.drift_stations_m``,
+        ``output.history_every``)
     table_mach : the coefficient table's Mach numbers (for the clamp message)
     table_warnings : the table's own warnings (``table_warnings``), repeated with ``source``
 
@@ -62,7 +63,7 @@ def warnings_of(
     out: list[dict] = []
     if n == 0:
         return out
-    config = spec.get("config", {}) or {}
+    output, stop = spec.get("output") or {}, spec.get("stop") or {}
     clamps = np.asarray(columns["mach_clamped_evaluations"], dtype=np.int64)
     clamped = int(np.count_nonzero(clamps))
     if clamped:
@@ -93,7 +94,7 @@ def warnings_of(
         k = int(np.count_nonzero(reasons == reason))
         if k:
             out.append({"kind": kind, "count": k, "message": f"{_count(k, n)} {what}"})
-    stations = [float(x) for x in config.get("drift_stations_m", []) or []]
+    stations = [float(x) for x in output.get("drift_stations_m", []) or []]
     if stations:
         drift = np.asarray(columns["station_drift_m"], dtype=float).reshape(n, len(stations))
         missing = [int(v) for v in np.count_nonzero(~np.isfinite(drift), axis=0)]
@@ -110,7 +111,7 @@ def warnings_of(
                     "left out of that station's statistics",
                 }
             )
-    distance = (config.get("stops") or {}).get("distance_m")
+    distance = stop.get("distance_m")
     if distance is not None:
         short = reasons != "distance"
         k = int(np.count_nonzero(short))
@@ -128,7 +129,7 @@ def warnings_of(
     labels = np.asarray(columns["tumbling"], dtype=object)
     unclassified = int(sum(1 for x in labels if not x))
     if unclassified:
-        histories = int(config.get("history_every", 0) or 0) > 0
+        histories = int(output.get("history_every", 0) or 0) > 0
         out.append(
             {
                 "kind": "tumbling_not_classified",
@@ -189,7 +190,7 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
             "n_unclassified": n - len(labels),
         }
     else:
-        histories = int(ensemble.spec.get("config", {}).get("history_every", 0) or 0) > 0
+        histories = int(ensemble.spec.get("output", {}).get("history_every", 0) or 0) > 0
         summary["tumbling"] = {
             "classified": False,
             "reason": TUMBLING_NEEDS_HISTORIES if not histories else "no member history is long enough",
