@@ -196,10 +196,16 @@ def decode_value(f: Field, v, path: str, where: str = "ensemble"):
 
 def check_keys(d: dict, allowed, path: str, where: str = "ensemble") -> None:
     """Refuse the first key of ``d`` not in ``allowed`` with a did-you-mean."""
+    from fragmodel.schema.fields import RENAMED
+
     allowed = tuple(allowed)
     for key in d:
         if key not in allowed:
-            raise SchemaError(join_path(path, str(key)), f"unknown key{did_you_mean(key, allowed)}", where)
+            p = join_path(path, str(key))
+            new = RENAMED.get(p)
+            hint = (f"; renamed in version 2 of the ensemble tree: use {new}" if new
+                    else did_you_mean(key, allowed))
+            raise SchemaError(p, f"unknown key{hint}", where)
 
 
 def number(v, path: str, *, unit: str = "", gt=None, ge=None, lt=None, le=None,

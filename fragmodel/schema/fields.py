@@ -52,6 +52,13 @@ REQUIRED: Any = _Required()
 TOLERANCE_GROUPS = ("position_m", "velocity_m_s", "quaternion", "omega_rad_s")
 
 
+def _fmt(x) -> str:
+    """A bound for messages: 0.2, 1e-13, 9223372036854775807 (whole numbers in full)."""
+    if float(x).is_integer() and abs(x) < 2 ** 64:
+        return str(int(x))
+    return f"{x:g}"
+
+
 @dataclass(frozen=True)
 class Field:
     """One value of the tree.
@@ -125,25 +132,27 @@ class Field:
         return out + (" or null" if self.nullable else "")
 
     def range_text(self) -> str:
-        lo = f"> {self.gt:g}" if self.gt is not None else (f">= {self.ge:g}" if self.ge is not None else "")
-        hi = f"< {self.lt:g}" if self.lt is not None else (f"<= {self.le:g}" if self.le is not None else "")
+        g = _fmt
+        lo = f"> {g(self.gt)}" if self.gt is not None else (f">= {g(self.ge)}" if self.ge is not None else "")
+        hi = f"< {g(self.lt)}" if self.lt is not None else (f"<= {g(self.le)}" if self.le is not None else "")
         if self.ge is not None and self.le is not None:
-            return f"in [{self.ge:g}, {self.le:g}]"
+            return f"in [{g(self.ge)}, {g(self.le)}]"
         return " and ".join(x for x in (lo, hi) if x)
 
     def bound_problem(self, v: float) -> str | None:
         """The problem of a number outside the bounds ("must be positive (s)"), or None."""
         unit = f" ({self.unit})" if self.unit else ""
+        _g = _fmt
         if self.gt is not None and not v > self.gt:
-            what = "positive" if self.gt == 0 else f"> {self.gt:g}"
+            what = "positive" if self.gt == 0 else f"> {_g(self.gt)}"
         elif self.ge is not None and not v >= self.ge:
-            what = "non-negative" if self.ge == 0 else f"at least {self.ge:g}"
+            what = "non-negative" if self.ge == 0 else f"at least {_g(self.ge)}"
             if self.le is not None:
-                what = f"in [{self.ge:g}, {self.le:g}]"
+                what = f"in [{_g(self.ge)}, {_g(self.le)}]"
         elif self.lt is not None and not v < self.lt:
-            what = f"< {self.lt:g}"
+            what = f"< {_g(self.lt)}"
         elif self.le is not None and not v <= self.le:
-            what = f"at most {self.le:g}" if self.ge is None else f"in [{self.ge:g}, {self.le:g}]"
+            what = f"at most {_g(self.le)}" if self.ge is None else f"in [{_g(self.ge)}, {_g(self.le)}]"
         else:
             return None
         return f"must be {what}{unit}"
@@ -369,6 +378,19 @@ INPUT_SPELLINGS: dict[str, tuple[Field, ...]] = {
         Field("drift_station_to_m", "number", unit="m", default=None, gt=0, nullable=True,
               description="last station (with drift_station_every_m)"),
     ),
+}
+
+
+#: Keys renamed in version 2 (a v1 name given to the v2 tree gets this hint).
+RENAMED = {
+    "initial.omega_body_rad_s": "angular_velocity_body_rad_s",
+    "config": "stop, environment, integrator, output and aero.rate_damping",
+    "stops": "stop",
+    "sampling": "the top level (attitude, angular_speed_deg_s, ...) and initial",
+    "options": "environment, integrator, output and aero.rate_damping",
+    "rate_damping": "aero.rate_damping",
+    "drift_stations_m": "output.drift_stations_m",
+    "history_every": "output.history_every",
 }
 
 

@@ -5,10 +5,13 @@ Study file = the ``fly`` TOML format (sections ``[fragment]``, ``[aero]``, ``[in
 two tables of its own, parsed here:
 
 ``[ensemble]``
-    ``n`` (members per case), ``seed`` (root seed), ``attitude = "uniform" | "fixed"`` (fixed
-    uses the ``[initial]`` attitude), ``angular_speed_deg_s`` (a number or a distribution table,
-    see :mod:`fragmodel.ensemble.distributions`; random axis; omitted = the ``[initial]``
-    angular velocity), ``speed_sigma_m_s``, ``direction_cone_deg``, ``scale`` (size factor).
+    The ensemble tree of :mod:`fragmodel.schema` (decoded by its codec, as the API body and the
+    stored spec are): ``n`` (members per case), ``seed`` (root seed), ``attitude = "uniform" |
+    "fixed"`` (fixed uses the ``[initial]`` attitude), ``angular_speed_deg_s`` (a number or a
+    distribution table, see :mod:`fragmodel.ensemble.distributions`; random axis; omitted = the
+    ``[initial]`` angular velocity), ``speed_sigma_m_s``, ``direction_cone_deg``, ``scale`` (size
+    factor). The fly sections may also be spelled inside it (``[ensemble.stop]`` is ``[stop]``;
+    giving both is an error). ``label`` is not taken: the study names its cases.
 ``[analyses]``
     ``orientation`` (bool), ``tumbling`` (bool), ``drift_stations_m`` (list, m),
     ``bootstrap`` (resamples, or ``false``; or a table ``{resamples, confidence, seed}``),
@@ -22,26 +25,16 @@ A study without ``[analyses]`` runs the orientation ensemble only; a study with 
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fragmodel import schema
 from fragmodel.ensemble.distributions import Distribution
-from fragmodel.ensemble.spec import ATTITUDES, EnsembleSpec
 from fragmodel.flight.toml import FLY_SECTIONS  # the fly format's sections, reused
 
 __all__ = ["StudyConfig", "load_study", "parse_study", "FLY_SECTIONS"]
 
-_ENSEMBLE_KEYS = (
-    "n",
-    "seed",
-    "attitude",
-    "angular_speed_deg_s",
-    "speed_sigma_m_s",
-    "direction_cone_deg",
-    "scale",
-)
 _ANALYSES_KEYS = (
     "orientation",
     "tumbling",
@@ -97,58 +90,49 @@ class StudyConfig:
 
 
 # ----------------------------------------------------------------------------- parsing
+# Values are checked by the schema codec (fragmodel.schema): [ensemble] is decoded as the
+# ensemble tree, [analyses] with the codec's number/key checkers.
 
 
 def _err(source: str, where: str, msg: str) -> ValueError:
     return ValueError(f"{source}: {where}: {msg}")
 
 
+def _checked(source: str, where: str, fn, *args, **kwargs):
+    """A codec checker; its SchemaError becomes ``source: where: problem``."""
+    try:
+        return fn(*args, **kwargs)
+    except schema.SchemaError as exc:
+        raise _err(source, f"{where}{exc.path}" if exc.path else where, exc.problem) from None
+
+
 def _number(v, source, where, positive=False, nonneg=False, integer=False):
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise _err(source, where, f"must be a finite number, got {v!r}")
-    if integer and (not isinstance(v, int)):
-        raise _err(source, where, f"must be an integer, got {v!r}")
-    if positive and not v > 0:
-        raise _err(source, where, f"must be positive, got {v!r}")
-    if nonneg and v < 0:
-        raise _err(source, where, f"must be >= 0, got {v!r}")
-    return v
+    check = schema.integer if integer else schema.number
+    return _checked(source, where, check, v, "", gt=0 if positive else None, ge=0 if nonneg else None)
 
 
 def _number_list(v, source, where, positive=False, nonneg=False, increasing=False) -> list:
-    if not isinstance(v, list) or not v:
-        raise _err(source, where, f"must be a non-empty list of numbers, got {v!r}")
-    out = [
-        float(_number(x, source, f"{where}[{k}]", positive=positive, nonneg=nonneg)) for k, x in enumerate(v)
-    ]
-    if increasing and any(b <= a for a, b in zip(out, out[1:], strict=False)):
-        raise _err(source, where, f"must be strictly increasing, got {out}")
-    return out
+    return _checked(source, where, schema.numbers, v, "", gt=0 if positive else None,
+                    ge=0 if nonneg else None, increasing=increasing, nonempty=True)
 
 
 def _unknown(section: dict, allowed, source: str, where: str) -> None:
-    extra = sorted(set(section) - set(allowed))
-    if extra:
-        raise _err(source, where, f"unknown key(s) {extra}; expected some of {sorted(allowed)}")
+    try:
+        schema.check_keys(section, allowed, "")
+    except schema.SchemaError as exc:
+        raise _err(source, f"{where} {exc.path}", exc.problem) from None
 
 
 def _bool(v, source, where) -> bool:
-    if not isinstance(v, bool):
-        raise _err(source, where, f"must be true or false, got {v!r}")
-    return v
+    return _checked(source, where, schema.boolean, v, "")
 
 
 def _parse_flight_sections(doc: dict, base_dir: Path, source: str) -> dict:
-    """The fly-format sections, through :mod:`fragmodel.flight.toml`'s own parsers."""
+    """``[fragment]`` and ``[aero]`` through :mod:`fragmodel.flight.toml`'s parsers."""
     from fragmodel.flight import toml as fc
 
     try:
         fragment = fc.parse_fragment_section(doc.get("fragment"), base_dir=base_dir)
-        initial = fc.parse_initial_section(doc.get("initial"))
-        stops = fc.parse_stop_section(doc.get("stop"))
-        environment = fc.parse_environment_section(doc.get("environment"))
-        integrator = fc.parse_integrator_section(doc.get("integrator"))
-        output = fc.parse_output_section(doc.get("output"))
         rate_damping = fc.parse_aero_rate_damping(doc.get("aero"))
         aero_section = doc.get("aero")
         if not isinstance(aero_section, dict):
@@ -163,26 +147,51 @@ def _parse_flight_sections(doc: dict, base_dir: Path, source: str) -> dict:
         raise type(exc)(f"{source}: {exc}") from None
     return {
         "fragment": fragment,
-        "initial": initial,
-        "stops": stops,
-        "environment": environment,
-        "integrator": integrator,
         "aero_builder": aero_builder,
         "aero_section": aero_section or {},
-        "output": output,
         "rate_damping": rate_damping,
     }
 
 
-def _check_spec(base: dict, source: str) -> None:
-    """Validate the ensemble inputs now, so a bad value is reported against the file."""
-    from fragmodel.flight import FlightConfig, NoAero
+#: [ensemble] keys (the tree's top level, without version and label) and its sub-tables.
+_ENSEMBLE_KEYS = tuple(f.name for f in schema.ENSEMBLE_FIELDS if f.name not in ("version", "label"))
 
-    kw = {k: v for k, v in base.items() if k not in ("stops", "environment", "integrator", "rate_damping")}
+
+def _decode_ensemble(doc: dict, ens: dict, rate_damping: bool, source: str) -> dict:
+    """The [ensemble] table with the fly sections (top level or inside it) -> the canonical
+    ensemble tree (the codec's errors name the file, the table and the key)."""
+    from fragmodel.flight import toml as fc
+
+    if "label" in ens:
+        raise _err(source, "[ensemble] label", "a study names its cases itself (orientation, spin ... "
+                                               "deg/s, size ... m); remove it")
+    _unknown(ens, _ENSEMBLE_KEYS + schema.SECTION_NAMES, source, "[ensemble]")
+    for k in ("n", "seed"):
+        if k not in ens:
+            raise _err(source, f"[ensemble] {k}", "missing")
+    tree = {k: ens[k] for k in _ENSEMBLE_KEYS if k in ens}
+    inside = set()
+    for name in schema.SECTION_NAMES:
+        if name in ens and name in doc:
+            raise _err(source, f"[{name}] and [ensemble.{name}]", "the same table given twice: keep one")
+        if name in ens:
+            inside.add(name)
+            tree[name] = ens[name]
+        elif name in doc:
+            tree[name] = doc[name]
+    for name, required in (("initial", ("velocity_m_s",)), ("stop", ())):
+        if name not in tree:  # the fly format needs them (the tree would take defaults)
+            raise _err(source, f"[{name}]", "missing section")
+        if required and isinstance(tree[name], dict) and required[0] not in tree[name]:
+            where = f"[ensemble.{name}]" if name in inside else f"[{name}]"
+            raise _err(source, f"{where} {required[0]}", "missing")
+    tree["aero"] = {"kind": "none", "rate_damping": rate_damping}  # the model is built in the run
     try:
-        EnsembleSpec(aero=NoAero(), config=FlightConfig(stops=base["stops"]), **kw)
-    except ValueError as exc:
-        raise _err(source, "[ensemble]", str(exc)) from None
+        return schema.decode_ensemble(tree, where="[ensemble]")
+    except schema.SchemaError as exc:
+        first = exc.path.split(".", 1)[0].split("[", 1)[0]
+        prefix = "ensemble." if first in inside else ""
+        raise ValueError(f"{source}: {fc.toml_error(exc, 'ensemble', prefix)}") from None
 
 
 def parse_study(doc: dict, source: str = "<study>", base_dir: Path | None = None) -> StudyConfig:
@@ -195,7 +204,7 @@ def parse_study(doc: dict, source: str = "<study>", base_dir: Path | None = None
     base_dir = Path(base_dir or ".")
     if not isinstance(doc, dict):
         raise ValueError(f"{source}: a study file must be a TOML table")
-    _unknown(doc, FLY_SECTIONS + ("ensemble", "analyses"), source, "top level")
+    _unknown(doc, FLY_SECTIONS + ("ensemble", "analyses"), source, "[top level]")
     fl = _parse_flight_sections(doc, base_dir, source)
 
     ens = doc.get("ensemble")
@@ -203,52 +212,29 @@ def parse_study(doc: dict, source: str = "<study>", base_dir: Path | None = None
         raise _err(
             source, "[ensemble]", "missing: a study needs an [ensemble] table with at least n and seed"
         )
-    _unknown(ens, _ENSEMBLE_KEYS, source, "[ensemble]")
-    for k in ("n", "seed"):
-        if k not in ens:
-            raise _err(source, f"[ensemble] {k}", "missing")
-    n = int(_number(ens["n"], source, "[ensemble] n", positive=True, integer=True))
-    seed = int(_number(ens["seed"], source, "[ensemble] seed", nonneg=True, integer=True))
-    attitude = ens.get("attitude", "uniform")
-    if attitude not in ATTITUDES:
-        raise _err(source, "[ensemble] attitude", f"must be one of {list(ATTITUDES)}, got {attitude!r}")
-    spin = None
-    if "angular_speed_deg_s" in ens:
-        try:
-            spin = Distribution.from_dict(ens["angular_speed_deg_s"], "angular_speed_deg_s")
-        except ValueError as exc:
-            raise _err(source, "[ensemble]", str(exc)) from None
-    try:
-        scale = Distribution.from_dict(ens.get("scale", 1.0), "scale")
-    except ValueError as exc:
-        raise _err(source, "[ensemble]", str(exc)) from None
-    sigma = float(_number(ens.get("speed_sigma_m_s", 0.0), source, "[ensemble] speed_sigma_m_s", nonneg=True))
-    cone = float(
-        _number(ens.get("direction_cone_deg", 0.0), source, "[ensemble] direction_cone_deg", nonneg=True)
-    )
-    if cone > 90:
-        raise _err(source, "[ensemble] direction_cone_deg", f"must be at most 90, got {cone}")
-    ini = fl["initial"]
+    t = _decode_ensemble(doc, ens, fl["rate_damping"], source)
+    n, seed = t["n"], t["seed"]
+    ini = schema.initial_state(t["initial"])
+    spin = t["angular_speed_deg_s"]
     base = dict(
         fragment=fl["fragment"],
         n=n,
         seed=seed,
         position_m=ini.position_m,
         velocity_m_s=ini.velocity_m_s,
-        attitude=attitude,
+        attitude=t["attitude"],
         quaternion=ini.quaternion,
-        angular_speed_deg_s=spin,
+        angular_speed_deg_s=None if spin is None else Distribution.from_dict(spin, "angular_speed_deg_s"),
         omega_body_rad_s=ini.omega_body_rad_s,
-        speed_sigma_m_s=sigma,
-        direction_cone_deg=cone,
-        scale=scale,
-        stops=fl["stops"],
-        environment=fl["environment"],
-        integrator=fl["integrator"],
-        rate_damping=fl["rate_damping"],
+        speed_sigma_m_s=t["speed_sigma_m_s"],
+        direction_cone_deg=t["direction_cone_deg"],
+        scale=Distribution.from_dict(t["scale"], "scale"),
+        stops=schema.stop_conditions(t["stop"]),
+        environment=schema.environment_config(t["environment"]),
+        integrator=schema.integrator_config(t["integrator"]),
+        rate_damping=t["aero"]["rate_damping"],
     )
-
-    _check_spec(base, source)
+    fl["output"] = t["output"]
 
     an = doc.get("analyses", {"orientation": True})
     if not isinstance(an, dict):
