@@ -280,7 +280,7 @@ def _read_csv(fh, path, mach, reference_area_m2, reference_length_m, method) -> 
     alphas = np.array([r[2] for r in rows])
     betas = np.array([r[3] for r in rows])
     for ln, m, _a, b, _ in rows:
-        if not m > 0:
+        if m is None or not m > 0:  # None cannot happen here (mach column or given), for mypy
             raise ValueError(f"{path}, line {ln}, column 'mach': Mach must be positive, got {m}")
         if not -90.0 - TOL.grid_atol_deg <= b <= 90.0 + TOL.grid_atol_deg:
             raise ValueError(f"{path}, line {ln}: beta = {b} deg is outside [-90, 90]")
@@ -315,12 +315,12 @@ def _read_csv(fh, path, mach, reference_area_m2, reference_length_m, method) -> 
     red = SymmetryReduction(na, nb, planes)
     coef = np.full((mach_values.size, na, nb, 6), np.nan)
     seen: dict = {}
-    for k, (ln, _m, _a, _b, c) in enumerate(rows):
+    for k, (ln, _m, _a, _b, coeffs) in enumerate(rows):
         key = (im[k], ia[k], ib[k])
         if key in seen:
             prev_ln, prev_c, prev_a = seen[key]
             seam_twin = abs(abs(prev_a - raw_alphas[k]) - 360.0) < TOL.grid_atol_deg
-            same = np.allclose(prev_c, c, rtol=TOL.seam_duplicate_rtol, atol=1e-300)
+            same = np.allclose(prev_c, coeffs, rtol=TOL.seam_duplicate_rtol, atol=1e-300)
             if seam_twin and not same:
                 raise ValueError(f"{path}, line {ln}: alpha_deg={raw_alphas[k]:g} is the same direction as "
                                  f"line {prev_ln} but its coefficients differ")
@@ -328,8 +328,8 @@ def _read_csv(fh, path, mach, reference_area_m2, reference_length_m, method) -> 
                 raise ValueError(f"{path}, line {ln}: duplicate row for mach={machs[k]:g}, "
                                  f"alpha_deg={alphas[k]:g}, beta_deg={betas[k]:g} (first at line {prev_ln})")
             continue
-        seen[key] = (ln, c, raw_alphas[k])
-        coef[key] = c
+        seen[key] = (ln, coeffs, raw_alphas[k])
+        coef[key] = coeffs
     # pole rows: one direction; any given alpha stands for all
     for m in range(mach_values.size):
         for j in (0, nb - 1):

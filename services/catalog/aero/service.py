@@ -16,10 +16,14 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from fragmodel.aero import CoefficientTable, providers, table_for_fragment
+from fragmodel.aero.build import plan_table
+from fragmodel.aero.table import direction_grid
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed, utcnow
@@ -34,7 +38,6 @@ TABLE_MEDIA_TYPE = "application/x-fragmodel-coefficient-table+npz"
 
 def available_methods() -> list[str]:
     """Methods this server can compute: the surrogate, and ``openfoam`` where it is installed."""
-    from fragmodel.aero import providers
     from services.catalog.aero.cfd import register_if_available
 
     register_if_available()
@@ -64,9 +67,6 @@ def create_computed(
     is checked before planning, since a 0.01-degree grid (648 million directions) would exhaust
     the server's memory in the request.
     """
-    from fragmodel.aero.build import plan_table
-    from fragmodel.aero.table import direction_grid
-
     if method == "openfoam":  # one flow-solver job per orientation (services/catalog/aero/cfd.py)
         return _create_cfd_checked(**locals())
     if method not in available_methods():
@@ -152,8 +152,20 @@ def create_computed(
 
 
 def _create_cfd_checked(
-    *, session, blobs, fragment, method, mach, step_deg, symmetry, options, reference_area_m2,
-    reference_length_m, chunk_directions, max_points, **_
+    *,
+    session,
+    blobs,
+    fragment,
+    method,
+    mach,
+    step_deg,
+    symmetry,
+    options,
+    reference_area_m2,
+    reference_length_m,
+    chunk_directions,
+    max_points,
+    **_,
 ):
     from services.catalog.aero.cfd import create_cfd
 
@@ -197,10 +209,6 @@ def import_csv(
     (``fragmodel.aero.table_for_fragment``: a file's ``moment_center_m``, or the mesh origin when
     the file gives none, is moved there), as ``fragmodel fly`` flies the same file.
     """
-    import hashlib
-
-    from fragmodel.aero import CoefficientTable, table_for_fragment
-
     if not data:
         raise Invalid(f"{filename}: empty file", field="file")
     try:  # read from the uploaded bytes; messages name the uploaded file
@@ -347,10 +355,10 @@ def list_databases(*, session: Session, fragment_id: int, offset: int, limit: in
     return list(rows), int(count or 0)
 
 
-def load_table(*, blobs: BlobStore, row: AeroDatabase):
-    """The ``CoefficientTable`` of a ready database (Conflict if it is not ready), as stored: fly
-    it through ``fragmodel.aero.table_for_fragment`` (the ensembles service does)."""
-
+def load_table(*, blobs: BlobStore, row: AeroDatabase) -> CoefficientTable:
+    """The coefficient table (``CoefficientTable``) of a ready aero database (Conflict if it is
+    not ready), as stored: fly it through ``fragmodel.aero.table_for_fragment`` (the ensembles
+    service does)."""
     if row.status != "ready" or not row.table_sha256:
         raise Conflict(
             f"aero database {row.id} is {row.status}, not ready" + (f": {row.error}" if row.error else "")
@@ -359,11 +367,9 @@ def load_table(*, blobs: BlobStore, row: AeroDatabase):
 
 
 @functools.lru_cache(maxsize=16)
-def _cached_table(sha: str, data: bytes):
-    from fragmodel.aero import CoefficientTable
-
+def _cached_table(sha: str, data: bytes) -> CoefficientTable:
     return CoefficientTable.from_npz_bytes(data)
 
 
-def _table_from_blob(blobs: BlobStore, sha: str):
+def _table_from_blob(blobs: BlobStore, sha: str) -> CoefficientTable:
     return _cached_table(sha, blobs.get(sha))

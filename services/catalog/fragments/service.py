@@ -16,6 +16,11 @@ import numpy as np
 from sqlalchemy import asc, desc, func, select
 from sqlalchemy.orm import Session
 
+from fragmodel.geometry import Fragment as ScienceFragment
+from fragmodel.geometry import LoadedMesh, MeshError, load_mesh, mass_properties
+from fragmodel.geometry.mass import min_volume_bounding_box
+from fragmodel.geometry.mesh import SUPPORTED_EXTENSIONS
+from fragmodel.geometry.units import LENGTH_UNITS
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
 from services.catalog.errors import Conflict, Invalid, NotFound
@@ -72,14 +77,12 @@ def _safe_filename(filename: str) -> str:
     return base or "upload"
 
 
-def load_mesh_bytes(data: bytes, filename: str, length_unit: str):
+def load_mesh_bytes(data: bytes, filename: str, length_unit: str) -> LoadedMesh:
     """Validate a mesh given as bytes with ``fragmodel.geometry.load_mesh``.
 
     Returns the ``LoadedMesh``; a refused mesh raises :class:`Invalid` with the geometry package's
     message, naming the uploaded file (not the temporary path).
     """
-    from fragmodel.geometry import MeshError, load_mesh
-
     safe = _safe_filename(filename)
     # The one temporary file left in the service: fragmodel.geometry.load_mesh reads a path and
     # takes the format (STL, OBJ, PLY) from its extension; the upload goes through a file until
@@ -95,8 +98,6 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str):
 
 def _aspect_ratios(mesh) -> tuple[float | None, float | None]:
     """Length/width and length/thickness of the minimum-volume box (fragmodel.geometry)."""
-    from fragmodel.geometry.mass import min_volume_bounding_box
-
     ext = np.asarray(min_volume_bounding_box(np.asarray(mesh.vertices))[0], dtype=float)
     if ext.shape != (3,) or not np.all(ext > 0):
         return None, None
@@ -156,8 +157,6 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
     if not upload.data:
         raise Invalid(f"{upload.filename or 'mesh'}: empty file", field="mesh")
     tags = _check_tags(upload.tags)
-    from fragmodel.geometry.mesh import SUPPORTED_EXTENSIONS
-
     ext = Path(upload.filename or "").suffix.lower().lstrip(".")
     if ext not in SUPPORTED_EXTENSIONS:
         shown = ("." + ext) if ext else "(no extension)"
@@ -166,8 +165,6 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
             f"use one of {', '.join('.' + e for e in SUPPORTED_EXTENSIONS)}",
             field="mesh",
         )
-    from fragmodel.geometry.units import LENGTH_UNITS
-
     mesh_sha = hashlib.sha256(upload.data).hexdigest()
     unit = (upload.length_unit or "").strip().lower()
     if unit not in LENGTH_UNITS:
@@ -182,8 +179,6 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
     if existing is not None:
         return existing, False
     loaded = load_mesh_bytes(upload.data, upload.filename, unit)
-    from fragmodel.geometry import mass_properties
-
     try:
         mp = mass_properties(loaded.mesh, upload.density_kg_m3)
     except ValueError as exc:
@@ -215,8 +210,6 @@ def create_from_mass_properties(
     *, session: Session, fragment_in: MassPropertiesInput
 ) -> tuple[Fragment, bool]:
     """Create a fragment from given mass properties; ``(fragment, created)``."""
-    from fragmodel.geometry import Fragment as ScienceFragment
-
     _check_density(fragment_in.density_kg_m3, required=False)
     tags = _check_tags(fragment_in.tags)
     try:
@@ -371,20 +364,23 @@ def delete_fragment(*, session: Session, fragment: Fragment, force: bool = False
     session.flush()
 
 
-def science_fragment(*, fragment: Fragment, blobs: BlobStore | None, mesh: bool = True):
-    """The ``fragmodel.geometry.Fragment`` of a stored fragment (mesh re-validated from its blob).
+def science_fragment(*, fragment: Fragment, blobs: BlobStore | None, mesh: bool = True) -> ScienceFragment:
+    """The science fragment (``fragmodel.geometry.Fragment``) of a stored fragment row (mesh
+    re-validated from its blob).
 
     ``mesh=False`` gives the stored mass properties only (no blob read, no mesh validation): enough
     for what does not need the surface, e.g. the canonical form of an ensemble spec.
     """
-    from fragmodel.geometry import Fragment as ScienceFragment
-
     if fragment.source == "mesh" and mesh:
-        loaded = load_mesh_bytes(
-            blobs.get(fragment.mesh_sha256), fragment.mesh_filename or "mesh.stl", fragment.mesh_length_unit
-        )
+        sha, unit, density = fragment.mesh_sha256, fragment.mesh_length_unit, fragment.density_kg_m3
+        if blobs is None or sha is None or unit is None or density is None:
+            raise RuntimeError(
+                f"fragment {fragment.id}: a mesh fragment needs the blob store and its stored mesh, "
+                "length unit and density (or mesh=False for its mass properties)"
+            )
+        loaded = load_mesh_bytes(blobs.get(sha), fragment.mesh_filename or "mesh.stl", unit)
         return ScienceFragment.from_mesh(
-            loaded.mesh, fragment.density_kg_m3, name=fragment.name, repairs=tuple(loaded.repairs)
+            loaded.mesh, density, name=fragment.name, repairs=tuple(loaded.repairs)
         )
     return ScienceFragment.from_mass_properties(
         mass_kg=fragment.mass_kg,
