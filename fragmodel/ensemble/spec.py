@@ -32,11 +32,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fragmodel import frames
 from fragmodel.ensemble.distributions import Distribution, open_uniform
+
+if TYPE_CHECKING:
+    from fragmodel.flight import FlightConfig
+    from fragmodel.geometry import Fragment
 
 __all__ = ["EnsembleSpec", "sample_members", "member_rng", "SPEC_VERSION", "ATTITUDES"]
 
@@ -115,9 +120,9 @@ class EnsembleSpec:
     Specs compare by identity (they hold arrays and objects); compare ``to_dict()`` for content.
     """
 
-    fragment: object
+    fragment: Fragment
     aero: object
-    config: object
+    config: FlightConfig
     n: int
     seed: int
     position_m: np.ndarray = field(default_factory=lambda: np.zeros(3))

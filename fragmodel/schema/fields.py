@@ -359,7 +359,7 @@ AERO_KINDS: dict[str, Section] = {
     ) + AERO_COMMON, "orientation-independent drag (Appendix C): no side force, no moment"),
     "none": Section("none", AERO_COMMON, "no aerodynamic loads"),
 }
-AERO_DEFAULT = {"kind": "none", "rate_damping": False}
+AERO_DEFAULT: dict[str, Any] = {"kind": "none", "rate_damping": False}
 
 #: The fly format's extra input spellings, decoded to the canonical names:
 #: section -> {spelling: (field of the same type, what it replaces)}

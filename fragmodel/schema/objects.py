@@ -110,7 +110,7 @@ def flight_config(tree: dict):
 def flight_tree(config) -> dict:
     """:class:`FlightConfig` -> its canonical flight tree {stop, environment, integrator,
     output, aero: {rate_damping}}."""
-    if not dataclasses.is_dataclass(config) or not hasattr(config, "stops"):
+    if not dataclasses.is_dataclass(config) or isinstance(config, type) or not hasattr(config, "stops"):
         raise SchemaError("", f"config must be a FlightConfig, got {type(config).__name__}", "flight")
     d = _plain(dataclasses.asdict(config))
     return decode_flight({

@@ -26,12 +26,17 @@ A study without ``[analyses]`` runs the orientation ensemble only; a study with 
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from fragmodel import schema
 from fragmodel.ensemble.distributions import Distribution
 from fragmodel.flight.toml import FLY_SECTIONS  # the fly format's sections, reused
+
+if TYPE_CHECKING:
+    from fragmodel.geometry import Fragment
 
 __all__ = ["StudyConfig", "load_study", "parse_study", "FLY_SECTIONS"]
 
@@ -70,8 +75,8 @@ class StudyConfig:
     """
 
     source: str
-    fragment: object
-    aero_builder: object
+    fragment: Fragment
+    aero_builder: Callable[..., Any]
     aero_description: dict
     base: dict
     orientation: bool = True

@@ -104,7 +104,7 @@ def _type(f: F.Field) -> Any:
     if t == "string":
         return Annotated[str, PField(strict=True, max_length=f.max_length)]
     if t == "choice":
-        return Literal[f.choices]  # type: ignore[valid-type]
+        return Literal[f.choices]
     if t == "vector":
         element = _number(F.Field(f.name, "number"))
         return Annotated[list[element], PField(min_length=f.length, max_length=f.length)]  # type: ignore[valid-type]
@@ -125,14 +125,14 @@ def _field(f: F.Field) -> tuple:
     ann = _type(f)
     if f.nullable:
         ann = Union[ann, None]  # noqa: UP007
-    extra = {"json_schema_extra": {"unit": f.unit}} if f.unit else {}
+    unit: dict[str, Any] = {"unit": f.unit} if f.unit else {}
     if f.required:
-        return ann, PField(..., description=_describe(f), **extra)
+        return ann, PField(..., description=_describe(f), json_schema_extra=unit or None)
     default = f.default
     if isinstance(default, list | dict):
         return ann, PField(default_factory=lambda d=default: _copy(d), description=_describe(f),
-                           json_schema_extra={"default": default, **({"unit": f.unit} if f.unit else {})})
-    return ann, PField(default, description=_describe(f), **extra)
+                           json_schema_extra={"default": default, **unit})
+    return ann, PField(default, description=_describe(f), json_schema_extra=unit or None)
 
 
 def _copy(d):
@@ -163,7 +163,8 @@ def _model(name: str, sec: F.Section, rules: str, doc: str, extra_fields: dict |
     fields = {f.name: _field(f) for f in tuple(sec.fields) + tuple(spellings)}
     fields.update(extra_fields or {})
     validators = {"_rules": _rules_validator(rules)} if F.rules_of(rules) else {}
-    model = create_model(name, __config__=_FORBID, __doc__=doc, __validators__=validators, **fields)
+    model = create_model(name, __config__=_FORBID, __doc__=doc, __validators__=validators,  # type: ignore[call-overload]
+                         **fields)
     return model
 
 
@@ -174,9 +175,9 @@ DISTRIBUTION_MODELS: dict[str, type[BaseModel]] = {
                  {"kind": (Literal[kind], PField(..., description="distribution kind"))})
     for kind, sec in F.DISTRIBUTION_KINDS.items()
 }
-DistributionModel = Annotated[Union[tuple(DISTRIBUTION_MODELS.values())], Discriminator("kind")]  # noqa: UP007
+DistributionModel = Annotated[Union[tuple(DISTRIBUTION_MODELS.values())], Discriminator("kind")]  # type: ignore[valid-type]  # noqa: UP007, E501
 
-ToleranceGroups = create_model(
+ToleranceGroups = create_model(  # type: ignore[call-overload]
     "ToleranceGroups", __config__=_FORBID,
     __doc__="one tolerance per state group (each > 0)",
     **{g: (Annotated[float, PField(strict=True, allow_inf_nan=False, gt=0)], PField(..., description=g))
@@ -213,7 +214,7 @@ AERO_MODELS: dict[str, type[BaseModel]] = {
 TableAero = AERO_MODELS["table"]
 ConstantDragAero = AERO_MODELS["constant_drag"]
 NoneAero = AERO_MODELS["none"]
-AeroModel = Annotated[Union[tuple(AERO_MODELS.values())], Discriminator("kind")]  # noqa: UP007
+AeroModel = Annotated[Union[tuple(AERO_MODELS.values())], Discriminator("kind")]  # type: ignore[valid-type]  # noqa: UP007
 
 
 # ----------------------------------------------------------------------------- the tree
@@ -235,7 +236,7 @@ TREE_FIELDS: dict[str, tuple] = {
                                json_schema_extra={"default": dict(F.AERO_DEFAULT)})),
 }
 
-EnsembleTree = create_model(
+EnsembleTree = create_model(  # type: ignore[call-overload]
     "EnsembleTree", __config__=_FORBID,
     __doc__="The ensemble tree, version 2 (fragmodel.schema): the same names as a study file's "
             "[ensemble] table and the stored spec; units in the names.",
