@@ -111,6 +111,8 @@ def _scalar(f: Field, v, path: str, where: str):
             raise SchemaError(path, f"must be {'a finite number' if f.type == 'number' else 'a whole number'}"
                                     f"{_unit(f)}{' or null' if f.nullable else ''}, got {v!r}", where)
         given = v
+        if f.type == "integer" and not f.whole_floats and not _is_int(v):
+            raise SchemaError(path, f"must be an integer, got {v!r}", where)
         if f.type == "integer":
             if not _is_int(v) and not float(v).is_integer():
                 raise SchemaError(path, f"must be a whole number, got {v!r}", where)

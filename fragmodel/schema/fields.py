@@ -83,6 +83,8 @@ class Field:
     increasing : bool, a ``numbers`` list must be strictly increasing
     max_length : int, longest ``string``
     description : str
+    whole_floats : bool, an ``integer`` takes a float without fraction (``5.0``); False: only an
+        int (``n`` and ``seed``: a count and a seed are never floats)
     """
 
     name: str
@@ -99,6 +101,7 @@ class Field:
     increasing: bool = False
     max_length: int | None = None
     description: str = ""
+    whole_floats: bool = True
 
     @property
     def required(self) -> bool:
@@ -240,8 +243,8 @@ def support_min(d) -> float:
 ENSEMBLE_FIELDS: tuple[Field, ...] = (
     Field("version", "integer", default=2, ge=2, le=2,
           description="schema version of the tree (2); optional on input, absent = current"),
-    Field("n", "integer", gt=0, description="number of members (indices 0..n-1)"),
-    Field("seed", "integer", default=0, ge=0, le=2 ** 63 - 1,
+    Field("n", "integer", gt=0, whole_floats=False, description="number of members (indices 0..n-1)"),
+    Field("seed", "integer", default=0, ge=0, le=2 ** 63 - 1, whole_floats=False,
           description="root seed: member i draws from SeedSequence(seed, spawn_key=(i,))"),
     Field("label", "string", default="ensemble", max_length=100,
           description="case name (not part of the physics)"),

@@ -96,7 +96,7 @@ def test_canonical_tree_is_filled_and_a_fixed_point():
 
 
 def test_canonical_values_are_plain_floats_and_ints():
-    t = schema.decode_ensemble({"n": 4.0, "seed": 2, "stop": {"time_s": 1}, "speed_sigma_m_s": 3,
+    t = schema.decode_ensemble({"n": 4, "seed": 2, "stop": {"time_s": 1}, "speed_sigma_m_s": 3,
                                 "initial": {"velocity_m_s": [2000, 0, 0]}, "angular_speed_deg_s": 100,
                                 "output": {"drift_stations_m": [10, 20], "history_every": 5.0}})
     assert t["n"] == 4 and type(t["n"]) is int and type(t["output"]["history_every"]) is int
@@ -210,7 +210,9 @@ def test_v1_partial_atol_merges_over_the_default_table():
     ({"n": 0}, "n", "must be positive"),
     ({"n": True}, "n", "whole number"),
     ({"n": "10"}, "n", "whole number"),
-    ({"n": 2.5}, "n", "whole number"),
+    ({"n": 2.0}, "n", "must be an integer, got 2.0"),
+    ({"seed": 1.0}, "seed", "must be an integer"),
+    ({"integrator": {"max_steps": 2.5}}, "integrator.max_steps", "whole number"),
     ({"seed": -1}, "seed", "must be in [0, 9223372036854775807], got -1"),
     ({"nn": 3}, "nn", "unknown key; did you mean 'n'?"),
     ({"sed": 3}, "sed", "did you mean 'seed'?"),

@@ -98,6 +98,8 @@ def _type(f: F.Field) -> Any:
     if t == "number":
         return _number(f)
     if t == "integer":
+        if not f.whole_floats:
+            return Annotated[int, PField(strict=True, **_bounds(f))]
         return Annotated[int, BeforeValidator(_whole), PField(strict=True, **_bounds(f))]
     if t == "bool":
         return Annotated[bool, PField(strict=True)]
