@@ -141,7 +141,7 @@ def flatten(row) -> dict:
         "drift_p95_m": None,
         "drift_mean_ratio": None,
     }
-    drift = [s for s in (summary.get("drift") or []) if s.get("n_reached")]
+    drift = [s for s in (summary.get("lateral_drift") or []) if s.get("n_reached")]
     if drift:  # the farthest station any member reached
         last = drift[-1]
         out["drift_station_m"] = last.get("x_m")
@@ -406,7 +406,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         range_m = max(common) if common else None
     if range_m is None:
         done["skipped"]["speed_at_range"] = (
-            "no drift station common to every ensemble (options.drift_stations_m)"
+            "no drift station common to every ensemble (output.drift_stations_m)"
         )
         return done
     speeds = [speed_at_range(client, r["ensemble_id"], range_m) for r in rows]

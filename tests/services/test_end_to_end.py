@@ -65,7 +65,7 @@ def test_example_fragment_from_upload_to_csv_export(client):
     d = done["summary"]["distance_m"]
     assert k / table["cd_max"] * 0.95 <= d["min"] <= d["max"] <= k / table["cd_min"] * 1.05, (d, table)
     assert done["distance_p05_m"] <= done["distance_p50_m"] <= done["distance_p95_m"]
-    assert len(done["summary"]["drift"]) == 2
+    assert len(done["summary"]["lateral_drift"]) == 2
 
     export = client.get(done["members_url"], params={"format": "csv"})
     assert export.status_code == 200

@@ -62,7 +62,33 @@ def test_ensemble_runs_to_done_with_statistics(done_ensemble):
     s = e["summary"]
     assert s["n"] == 20 and s["distance_m"]["n"] == 20
     assert s["distance_m"]["min"] <= e["distance_p50_m"] <= e["distance_p95_m"] <= e["distance_max_m"]
-    assert len(s["drift"]) == 2 and s["drift"][0]["x_m"] == 20.0
+    assert len(s["lateral_drift"]) == 2 and s["lateral_drift"][0]["x_m"] == 20.0
+
+
+def test_the_stored_summary_is_exactly_the_summary_builders_block(client, done_ensemble):
+    """One summary: the stored block is ``fragmodel.ensemble.summary.summarize`` of the members
+    (the study's builder, same keys, bit-identical numbers) plus the catalogue's own keys; the
+    rad/s query columns are the rad/s quantiles of the same members."""
+    import pyarrow.parquet as pq
+
+    from fragmodel.ensemble.results import MemberResults
+    from fragmodel.ensemble.stats import quantile_block
+    from fragmodel.ensemble.summary import SummaryOptions, summarize
+
+    e = done_ensemble
+    r = client.get(e["members_url"], params={"format": "parquet"})
+    assert r.status_code == 200, r.text
+    members = MemberResults.from_arrow(pq.read_table(io.BytesIO(r.content)))
+    want = summarize(members, stations_m=[20.0, 50.0], options=SummaryOptions())
+    stored = dict(e["summary"])
+    assert {"refreshed_at", "warnings"} <= set(stored)
+    own = {k: stored.pop(k) for k in ("refreshed_at", "warnings")}
+    assert own["warnings"] == e["warnings"]
+    assert stored == want, "the stored summary is the builder's output, nothing renamed or recomputed"
+    assert "final_angular_speed_deg_s" in stored and "final_angular_speed_rad_s" not in stored
+    omega = quantile_block(np.asarray(members["final_angular_speed_rad_s"], dtype=float))
+    assert e["final_angular_speed_p50_rad_s"] == omega["median"]
+    assert e["final_angular_speed_p95_rad_s"] == omega["p95"]
 
 
 def test_constant_drag_distance_matches_the_one_dof_solution(done_ensemble, fragment):

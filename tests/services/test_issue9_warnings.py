@@ -216,7 +216,7 @@ def test_warnings_of_counts_failed_and_step_limited_members():
         "station_drift_m": np.full((4, 0), math.nan),
         "tumbling": ["max", "min", "other", "other"],
     }
-    w = _kinds(warnings_of(cols, spec={"config": {"stops": {"distance_m": 5.0}, "history_every": 3}}))
+    w = _kinds(warnings_of(cols, spec={"stop": {"distance_m": 5.0}, "output": {"history_every": 3}}))
     assert w["members_failed"]["count"] == 2 and w["max_steps"]["count"] == 1
     assert w["stop_distance_not_reached"]["count"] == 3
     assert set(w) == {"members_failed", "max_steps", "stop_distance_not_reached"}

@@ -136,7 +136,13 @@ class EnsemblePublic(BaseModel):
     distance_max_m: float | None
     final_angular_speed_p50_rad_s: float | None
     final_angular_speed_p95_rad_s: float | None
-    summary: dict | None = Field(description="statistics of the stored members (fragmodel.ensemble.stats)")
+    summary: dict | None = Field(
+        description="statistics of the stored members: exactly the block of "
+        "fragmodel.ensemble.summary.summarize, the study's summary (n, stop_reasons, quantile blocks "
+        "distance_m, time_s, final_speed_m_s, final_angular_speed_deg_s (deg/s), final_drift_m; "
+        "lateral_drift per drift station, histogram, tumbling, bootstrap), plus refreshed_at, warnings "
+        "and, when no member has a tumbling class, tumbling.reason; null before the first member"
+    )
     warnings: list[dict] = Field(
         default_factory=list,
         description="science warnings counted per kind, [{kind, count, message, ...}]: mach_clamped "

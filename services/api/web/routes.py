@@ -233,7 +233,7 @@ def fragment_page(fragment_id: Id, session: SessionDep, _read: ReadAccess) -> HT
                 "e": pub,
                 "warnings": _warnings(pub, e),
                 "figures": figures if pub.n_done else [],
-                "drift": (pub.summary or {}).get("drift") or [],
+                "drift": (pub.summary or {}).get("lateral_drift") or [],
                 "tumbling": (pub.summary or {}).get("tumbling"),
                 "stop_reasons": (pub.summary or {}).get("stop_reasons") or {},
             }

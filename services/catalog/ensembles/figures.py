@@ -52,14 +52,14 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
             plots.plot_angular_speed_histogram(png, results["final_angular_speed_rad_s"], title=title)
         elif name == "drift_boxplots":
             if not stations_of(ensemble):
-                raise Conflict("this ensemble has no drift stations (options.drift_stations_m)")
+                raise Conflict("this ensemble has no drift stations (output.drift_stations_m)")
             plots.plot_drift_boxplots(png, results["station_drift_m"], results.stations_m, title=title)
         else:
             hist = [history(blobs=blobs, member=r) for r in rows[:200] if r.history_sha256]
             if not hist:
                 raise Conflict(
                     f"the {name} figure needs member histories; run the ensemble with "
-                    "options.history_every > 0"
+                    "output.history_every > 0"
                 )
             if name == "trajectories":
                 plots.plot_trajectories(png, [h["position_m"] for h in hist], title=title)

@@ -13,6 +13,8 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
+from fragmodel.jsonsafe import to_jsonable
 from services.catalog.blobs.store import BlobStore
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.errors import Invalid, NotFound
@@ -130,15 +132,13 @@ _INTEGER_COLUMNS = ("member_index", "steps", "mach_clamped_evaluations")
 _TEXT_COLUMNS = ("case", "stop_reason", "tumbling")
 
 
-def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]):
+def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> MemberResults:
     """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export).
 
     Built column by column from the library's one list, ``MEMBER_COLUMNS``, so the export has
     every column ``fragmodel study`` writes; a library column this catalogue does not store is a
     RuntimeError here, not a silently shorter file.
     """
-    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
-
     n = len(rows)
     k = len(stations_of(ensemble))
 
@@ -178,25 +178,12 @@ def history(*, blobs: BlobStore, member: TrajectoryMember) -> dict:
     if not member.history_sha256:
         raise NotFound(
             f"member {member.member_index} has no stored history (the ensemble was run with "
-            "options.history_every = 0)"
+            "output.history_every = 0)"
         )
     return blobs.get_arrays(member.history_sha256)
 
 
-def _clean(x):
-    """JSON-safe: NaN and infinities become None (PostgreSQL's JSON has no NaN)."""
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
-def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> list[dict]:
+def _member_rows(ensemble_id: int, results: MemberResults, history_shas: list[str | None]) -> list[dict]:
     """The ``trajectory_members`` rows of a ``MemberResults`` (every column of ``MEMBER_COLUMNS``
     that is not the ensemble's own: ``case`` is its label)."""
     c = results.columns
@@ -206,7 +193,7 @@ def _member_rows(ensemble_id: int, results, history_shas: list[str | None]) -> l
     for i in range(len(results)):
         fp = np.asarray(c["final_position_m"][i], dtype=float)
         out.append(
-            _clean(
+            to_jsonable(
                 {
                     "ensemble_id": ensemble_id,
                     "member_index": int(c["member_index"][i]),

@@ -13,9 +13,13 @@ import numpy as np
 from sqlalchemy import and_, func, select
 from sqlalchemy.orm import Session
 
+from fragmodel.ensemble.results import MemberResults
+from fragmodel.ensemble.stats import quantile_block
+from fragmodel.ensemble.summary import SummaryOptions, summarize
+from fragmodel.jsonsafe import to_jsonable
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.db import utcnow
-from services.catalog.ensembles.members import _clean, stations_of
+from services.catalog.ensembles.members import stations_of
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.fragments.models import Fragment
 
@@ -23,7 +27,7 @@ SUMMARY_REFRESH_S = 5.0  # refresh the statistics at most this often while batch
 
 
 TUMBLING_NEEDS_HISTORIES = (
-    "tumbling classification needs member histories: run the ensemble with options.history_every > 0 "
+    "tumbling classification needs member histories: run the ensemble with output.history_every > 0 "
     "(the late-time body rates are classified from the recorded history)"
 )
 
@@ -147,85 +151,94 @@ def warnings_of(
     return out
 
 
-def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
-    """Recompute the summary statistics and the warnings from every stored member
-    (``fragmodel.ensemble.stats``; :func:`warnings_of`)."""
-    from fragmodel.ensemble.stats import drift_statistics, quantile_block
-    from fragmodel.ensemble.tumbling import tumbling_fractions
+#: The member columns the summary and the warnings read, straight from the table (no ORM rows).
+_SUMMARY_SELECT = (
+    TrajectoryMember.member_index,
+    TrajectoryMember.distance_m,
+    TrajectoryMember.time_s,
+    TrajectoryMember.final_speed_m_s,
+    TrajectoryMember.final_angular_speed_rad_s,
+    TrajectoryMember.final_drift_m,
+    TrajectoryMember.stop_reason,
+    TrajectoryMember.tumbling,
+    TrajectoryMember.tumbling_alignment_max_axis,
+    TrajectoryMember.tumbling_alignment_mid_axis,
+    TrajectoryMember.tumbling_alignment_min_axis,
+    TrajectoryMember.stations,
+    TrajectoryMember.mach_clamped_evaluations,
+)
 
+
+def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | None:
+    """The stored members' columns that :func:`fragmodel.ensemble.summary.summarize` and
+    :func:`warnings_of` read, as a ``MemberResults`` (None when there is no member yet)."""
     rows = session.execute(
-        select(
-            TrajectoryMember.distance_m,
-            TrajectoryMember.final_angular_speed_rad_s,
-            TrajectoryMember.final_speed_m_s,
-            TrajectoryMember.time_s,
-            TrajectoryMember.stop_reason,
-            TrajectoryMember.tumbling,
-            TrajectoryMember.stations,
-            TrajectoryMember.mach_clamped_evaluations,
-        ).where(TrajectoryMember.ensemble_id == ensemble.id)
+        select(*_SUMMARY_SELECT)
+        .where(TrajectoryMember.ensemble_id == ensemble.id)
+        .order_by(TrajectoryMember.member_index)
     ).all()
     if not rows:
-        return
-    n = len(rows)
-    dist = np.array([r[0] for r in rows], dtype=float)
-    omega = np.array([r[1] for r in rows], dtype=float)
-    stations = stations_of(ensemble)
-    summary = {
-        "n": n,
-        "distance_m": quantile_block(dist),
-        "final_angular_speed_rad_s": quantile_block(omega),
-        "final_speed_m_s": quantile_block(np.array([r[2] for r in rows], dtype=float)),
-        "time_s": quantile_block(np.array([r[3] for r in rows], dtype=float)),
-        "stop_reasons": {
-            k: int(v) for k, v in zip(*np.unique([r[4] for r in rows], return_counts=True), strict=True)
-        },
-        "refreshed_at": utcnow().isoformat(),
+        return None
+    n, stations = len(rows), stations_of(ensemble)
+
+    def floats(j: int) -> np.ndarray:
+        return np.array([math.nan if r[j] is None else r[j] for r in rows], dtype=float)
+
+    columns = {
+        "member_index": np.array([r[0] for r in rows], dtype=np.int64),
+        "distance_m": floats(1),
+        "time_s": floats(2),
+        "final_speed_m_s": floats(3),
+        "final_angular_speed_rad_s": floats(4),
+        "final_drift_m": floats(5),
+        "stop_reason": np.array([r[6] for r in rows], dtype=object),
+        "tumbling": np.array([r[7] or "" for r in rows], dtype=object),
+        "tumbling_alignment": np.stack([floats(8), floats(9), floats(10)], axis=1),
+        "station_drift_m": np.array(
+            [(r[11] or {}).get("drift_m", [math.nan] * len(stations)) for r in rows], dtype=float
+        ).reshape(n, len(stations)),
+        "mach_clamped_evaluations": np.array([r[12] or 0 for r in rows], dtype=np.int64),
     }
-    labels = [r[5] for r in rows if r[5]]
-    if labels:
-        summary["tumbling"] = {
-            **tumbling_fractions(labels),
-            "classified": True,
-            "n_unclassified": n - len(labels),
-        }
-    else:
+    return MemberResults(columns, np.array(stations, dtype=float))
+
+
+def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
+    """Recompute the stored summary from every stored member: exactly the block of
+    :func:`fragmodel.ensemble.summary.summarize` (the study's summary, one set of keys), plus the
+    catalogue's own ``refreshed_at``, ``warnings`` (:func:`warnings_of`) and, when no member has
+    a tumbling class, ``tumbling.reason``; then the ensemble's query columns from it."""
+    members = _stored_members(session, ensemble)
+    if members is None:
+        return
+    summary = summarize(members, stations_m=members.stations_m, options=SummaryOptions())
+    summary["refreshed_at"] = utcnow().isoformat()
+    if summary["tumbling"] and not summary["tumbling"]["classified"]:
         histories = int(ensemble.spec.get("output", {}).get("history_every", 0) or 0) > 0
-        summary["tumbling"] = {
-            "classified": False,
-            "reason": TUMBLING_NEEDS_HISTORIES if not histories else "no member history is long enough",
-        }
-    drift = np.array(
-        [(r[6] or {}).get("drift_m", [math.nan] * len(stations)) for r in rows], dtype=float
-    ).reshape(n, len(stations))
-    if stations:
-        summary["drift"] = drift_statistics(drift, stations)
+        summary["tumbling"]["reason"] = (
+            TUMBLING_NEEDS_HISTORIES if not histories else "no member history is long enough"
+        )
     table_mach, table_warn = None, None
     if ensemble.aero_database_id is not None:
         db = session.get(AeroDatabase, ensemble.aero_database_id)
         if db is not None:
             table_mach, table_warn = db.mach_list, db.warnings
-    warnings = warnings_of(
-        {
-            "stop_reason": [r[4] for r in rows],
-            "mach_clamped_evaluations": [r[7] or 0 for r in rows],
-            "station_drift_m": drift,
-            "tumbling": [r[5] for r in rows],
-        },
-        spec=ensemble.spec,
-        table_mach=table_mach,
-        table_warnings=table_warn,
+    summary["warnings"] = warnings_of(
+        members, spec=ensemble.spec, table_mach=table_mach, table_warnings=table_warn
     )
-    summary["warnings"] = warnings
-    summary = _clean(summary)
+    summary = to_jsonable(summary, nonfinite="null")
     ensemble.summary = summary
     ensemble.warnings = summary["warnings"]
     ensemble.distance_p05_m = summary["distance_m"]["p05"]
     ensemble.distance_p50_m = summary["distance_m"]["median"]
     ensemble.distance_p95_m = summary["distance_m"]["p95"]
     ensemble.distance_max_m = summary["distance_m"]["max"]
-    ensemble.final_angular_speed_p50_rad_s = summary["final_angular_speed_rad_s"]["median"]
-    ensemble.final_angular_speed_p95_rad_s = summary["final_angular_speed_rad_s"]["p95"]
+    # The summary gives the angular speed in deg/s (the report's unit); these two query columns
+    # (and EnsemblePublic's fields of the same names) stay in rad/s, as quantiles of the stored
+    # rad/s values, bit for bit what they were (radians() of the deg/s quantile may differ in the
+    # last bit).
+    omega = quantile_block(members["final_angular_speed_rad_s"])
+    ensemble.final_angular_speed_p50_rad_s = to_jsonable(omega["median"])
+    ensemble.final_angular_speed_p95_rad_s = to_jsonable(omega["p95"])
 
 
 def catalogue_summary(
