@@ -91,7 +91,7 @@ def _reasons(res: MemberResults) -> dict:
 
 
 def _aero_summary(aero) -> dict:
-    from fragmodel.ensemble._flightio import aero_to_dict
+    from fragmodel.schema import aero_tree as aero_to_dict
 
     d = aero_to_dict(aero)
     for k in ("method", "parameters", "fragment", "flags"):
