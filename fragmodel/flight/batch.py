@@ -131,7 +131,7 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         return member_slice(inputs.members, a, b)
 
     bar = _pool.progress_bar(n, progress)
-    results = [None] * len(bounds)
+    results: list[dict | None] = [None] * len(bounds)
     try:
         if workers == 1:
             for j, (a, b) in enumerate(bounds):
@@ -141,8 +141,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         elif parallel == "threads":
             from concurrent.futures import as_completed
 
-            pool = _pool.shared_threads(workers)
-            futures = {pool.submit(run_chunk, y0[a:b], members(a, b), plan): j
+            threads = _pool.shared_threads(workers)
+            futures = {threads.submit(run_chunk, y0[a:b], members(a, b), plan): j
                        for j, (a, b) in enumerate(bounds)}
             for fut in as_completed(futures):
                 j = futures[fut]
@@ -174,8 +174,11 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         if bar is not None and bar is not progress:
             bar.close()
 
+    done = [r for r in results if r is not None]
+    assert len(done) == len(bounds), "every chunk flown"
+
     def cat(key):
-        return np.concatenate([r[key] for r in results])
+        return np.concatenate([r[key] for r in done])
 
     y = cat("y")
     st = cat("st_out")
@@ -185,7 +188,7 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
                       "table outside its Mach range (end values used)", MachClampWarning, stacklevel=2)
     histories = None
     if config.history_every > 0:
-        histories = [h for r in results for h in r["histories"]]
+        histories = [h for r in done for h in r["histories"]]
     return BatchResult(
         stop_code=cat("status"), time_s=cat("t"), position_m=y[:, POSITION].copy(),
         velocity_m_s=y[:, VELOCITY].copy(), quaternion=y[:, QUATERNION].copy(),

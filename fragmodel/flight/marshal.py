@@ -140,6 +140,7 @@ def stop_array(stops: StopConditions, max_steps: int) -> np.ndarray:
 
 def integration_arrays(config: FlightConfig) -> K.Integration:
     """Integrator, tolerances, stops, drift stations and history stride of a configuration."""
+    assert config.stops is not None, "FlightConfig refuses a configuration without stops"
     rtol, atol = config.integrator.tolerance_vectors()
     return K.Integration(
         integ=integrator_array(config.integrator), rtol=rtol, atol=atol,

@@ -86,15 +86,16 @@ def solve_ivp_flight(body: Body, aero, y0, config: FlightConfig, t_max_s: float,
     rhs = python_rhs(body, aero, config)
     events = []
     stops = config.stops
-    if stops.horizontal_speed_m_s is not None:
+    assert stops is not None, "FlightConfig refuses a configuration without stops"
+    if (hs := stops.horizontal_speed_m_s) is not None:
         def hspeed(t, y):
-            return y[3] - stops.horizontal_speed_m_s
-        hspeed.terminal = True
+            return y[3] - hs
+        setattr(hspeed, "terminal", True)  # solve_ivp's event attribute  # noqa: B010
         events.append(hspeed)
-    if stops.distance_m is not None:
+    if (dist := stops.distance_m) is not None:
         def distance(t, y):
-            return stops.distance_m - y[0]
-        distance.terminal = True
+            return dist - y[0]
+        setattr(distance, "terminal", True)  # noqa: B010
         events.append(distance)
     return solve_ivp(rhs, (0.0, t_max_s), np.asarray(y0, dtype=float), method=method, rtol=rtol, atol=atol,
                      events=events or None)

@@ -71,10 +71,10 @@ class InitialState:
     omega_body_rad_s : (3,) float, body axes, rad/s
     """
 
-    position_m: np.ndarray = (0.0, 0.0, 0.0)
-    velocity_m_s: np.ndarray = (0.0, 0.0, 0.0)
-    quaternion: np.ndarray = (1.0, 0.0, 0.0, 0.0)
-    omega_body_rad_s: np.ndarray = (0.0, 0.0, 0.0)
+    position_m: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0)
+    velocity_m_s: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0)
+    quaternion: np.ndarray | tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+    omega_body_rad_s: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name, n in (("position_m", 3), ("velocity_m_s", 3), ("quaternion", 4),
