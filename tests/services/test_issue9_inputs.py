@@ -40,10 +40,11 @@ def _refused(client, body, field: str, needle: str = "") -> dict:
     return err
 
 
-@pytest.mark.parametrize("n", [True, "10", 2.0])
+@pytest.mark.parametrize("n", [True, "10", 2.5])
 def test_n_must_be_a_json_integer(client, fragment, n):
-    """``"n": true`` ran one member and ``"n": "10"`` ten: both are refused."""
-    _refused(client, _body(fragment, n=n), "n", "valid integer")
+    """``"n": true`` ran one member and ``"n": "10"`` ten: both are refused (a whole float such as
+    2.0 is the integer 2, the rule of the ensemble tree's codec everywhere: TOML, API, stored spec)."""
+    _refused(client, _body(fragment, n=n), "n", f"got {n!r}")
 
 
 @pytest.mark.parametrize("key,value", [("seed", "1"), ("fragment_id", True)])
@@ -72,7 +73,7 @@ def test_a_stop_every_member_meets_at_once_is_refused(client, fragment, stop, fi
 )
 def test_rk4_step_is_bounded_against_the_flight(client, fragment, integrator, needle):
     """``integrator.dt_s: 1e9`` was accepted and every member failed."""
-    _refused(client, _body(fragment, options={"integrator": integrator}), "options.integrator.dt_s", needle)
+    _refused(client, _body(fragment, integrator=integrator), "integrator.dt_s", needle)
 
 
 def test_a_table_and_an_analytic_model_together_are_refused(client, fragment):
@@ -82,7 +83,7 @@ def test_a_table_and_an_analytic_model_together_are_refused(client, fragment):
 def test_constant_drag_without_its_coefficient_names_the_field(client, fragment):
     """It answered "float() argument must be a string or a real number, not 'NoneType'"."""
     err = _refused(client, _body(fragment, aero={"kind": "constant_drag", "reference_area_m2": 1e-4}), "aero")
-    assert "cd" in err["message"] and "Field required" in err["message"], err
+    assert "aero.cd" in err["message"] and "missing" in err["message"], err
     assert "NoneType" not in err["message"]
     _refused(client, _body(fragment, aero={"kind": "magic"}), "aero")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, create_model, model_validator
-from pydantic_core import PydanticCustomError
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from services.api.ensembles.spec_models import TREE_FIELDS, AeroModel
 from services.api.fragments.schemas import FragmentPublic
@@ -35,8 +35,33 @@ def upgrade_v1_body(data: dict) -> dict:
     return tree
 
 
-def _schema_error(exc) -> PydanticCustomError:
-    return PydanticCustomError("ensemble_tree", "{message}", {"message": str(exc), "path": exc.path})
+def _loc(path: str) -> tuple:
+    """``"initial.velocity_m_s[2]"`` -> ``("initial", "velocity_m_s", 2)``."""
+    out: list = []
+    for part in path.split(".") if path else ():
+        name, *indices = part.replace("]", "").split("[")
+        out.append(name)
+        out += [int(i) for i in indices if i.isdigit()]
+    return tuple(out)
+
+
+def _schema_error(exc, data) -> ValidationError:
+    """The codec's refusal as a validation error at the field's location in the body (so the 422
+    names the path, ``details[].loc`` = ``["body", "stop", "speed_m_s"]``, with the codec's
+    message: unit, range, "did you mean ...?")."""
+    value = data
+    for key in _loc(exc.path):
+        try:
+            value = value[key]
+        except (KeyError, IndexError, TypeError):
+            value = None
+            break
+    detail = InitErrorDetails(
+        type=PydanticCustomError("ensemble_tree", "{problem}", {"problem": exc.problem}),
+        loc=_loc(exc.path),
+        input=value,
+    )
+    return ValidationError.from_exception_data("EnsembleCreate", [detail])
 
 
 class _EnsembleCreateBase(BaseModel):
@@ -63,7 +88,7 @@ class _EnsembleCreateBase(BaseModel):
                     data = upgrade_v1_body(data)
                 schema.decode_ensemble({k: v for k, v in data.items() if k not in _IDS}, where="ensemble")
             except schema.SchemaError as exc:
-                raise _schema_error(exc) from None
+                raise _schema_error(exc, data) from None
         model = handler(data)
         model._v1_body = v1
         return model
