@@ -200,6 +200,8 @@ def _compute_study(cfg: StudyConfig, out_dir, workers, progress, say):
             history_every=0,
         )
         L0 = mass.characteristic_length_m
+        if L0 is None:  # parse_study refuses a size study of a fragment without it
+            raise ValueError(f"{cfg.source}: [analyses.size] needs the fragment's characteristic length")
         specs = [
             spec_for(conf, _case_label("size", L), n=cfg.size_n, scale=Distribution.fixed(L / L0))
             for L in cfg.size_lengths_m

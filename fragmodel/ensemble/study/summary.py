@@ -91,9 +91,11 @@ def _reasons(res: MemberResults) -> dict:
 
 
 def _aero_summary(aero) -> dict:
-    from fragmodel.schema import aero_tree as aero_to_dict
+    """summary.json ``aero``: the model's tree (:func:`fragmodel.schema.aero_tree`) and, for a
+    coefficient table, its method, parameters, fragment and flags."""
+    from fragmodel.schema import aero_tree
 
-    d = aero_to_dict(aero)
+    d = aero_tree(aero)
     for k in ("method", "parameters", "fragment", "flags"):
         if hasattr(aero, k):
             d[k] = getattr(aero, k)
