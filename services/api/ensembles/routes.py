@@ -3,9 +3,8 @@
 
 from __future__ import annotations
 
+import io
 import logging
-import tempfile
-from pathlib import Path
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, BackgroundTasks, Query, Response
@@ -220,17 +219,15 @@ def list_members(
         )
     rows, _ = members.list_members(session=session, conditions=cond, sort=sort, offset=offset, limit=limit)
     results = members.member_results(ensemble=ensemble, rows=rows)
-    with tempfile.TemporaryDirectory(prefix="fragcat-export-") as tmp:
-        path = Path(tmp) / f"members.{format}"
-        if format == "csv":
-            results.to_csv(path)
-            media = "text/csv"
-        else:
-            results.to_parquet(path)
-            media = "application/vnd.apache.parquet"
-        data = path.read_bytes()
+    data = io.BytesIO()  # written in memory: MemberResults' writers take binary file-like objects
+    if format == "csv":
+        results.to_csv(data)
+        media = "text/csv"
+    else:
+        results.to_parquet(data)
+        media = "application/vnd.apache.parquet"
     return Response(
-        data,
+        data.getvalue(),
         media_type=media,
         headers={"Content-Disposition": f'attachment; filename="ensemble-{ensemble_id}-members.{format}"'},
     )
