@@ -100,7 +100,8 @@ def _type(f: F.Field) -> Any:
     if t == "integer":
         if not f.whole_floats:
             return Annotated[int, PField(strict=True, **_bounds(f))]
-        return Annotated[int, BeforeValidator(_whole), PField(strict=True, **_bounds(f))]
+        # constraints before the validator, so the JSON schema shows them as minimum/maximum
+        return Annotated[int, PField(strict=True, **_bounds(f)), BeforeValidator(_whole)]
     if t == "bool":
         return Annotated[bool, PField(strict=True)]
     if t == "string":
