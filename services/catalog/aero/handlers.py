@@ -201,6 +201,8 @@ def run_cfd_mesh(ctx: JobContext) -> list[int]:
     plan = TablePlan.from_dict(db.parameters["plan"])
     body, _com, _length, _info = resolve_body(science)
     settings = OpenFOAMOptions.from_dict(plan.options).mesh_settings()
+    # A directory on purpose: the external flow solver (OpenFOAM's blockMesh/snappyHexMesh)
+    # works in a case directory of files; only its archive (bytes) leaves it.
     with tempfile.TemporaryDirectory(prefix="fragcat-cfd-mesh-") as tmp:
         archive = mesh_fragment(body, plan.reference_length_m, settings, Path(tmp))
     follow = []
@@ -254,6 +256,8 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
     solver = OpenFOAMOptions.from_dict(plan.options).solver_settings()
     record: dict = {"alpha_deg": a, "beta_deg": b, "mach": mach}
     blobs_out: dict[str, tuple[bytes, str]] = {}
+    # A directory on purpose: the external flow solver runs in a case directory of files (the
+    # unpacked mesh, its dictionaries, its logs); the results leave it as numbers and blobs.
     with tempfile.TemporaryDirectory(prefix="fragcat-cfd-") as tmp:
         try:
             r, failures = run_orientation_with_retry(
