@@ -3,8 +3,12 @@
 Sections: ``[fragment]``, ``[aero]``, ``[initial]``, ``[stop]``, ``[environment]``,
 ``[integrator]``, ``[output]``. Each section has a parser of its own (``parse_*_section``) that
 the ensemble study format reuses; errors are ``ValueError`` naming the section and the key
-(``[aero] cd: must be a non-negative number, got 'x'``), unknown keys are refused with a
-did-you-mean. Units are in the key names.
+(``[aero] cd: must be non-negative, got -1``), unknown keys are refused with a did-you-mean.
+Units are in the key names. ``[initial]``, ``[stop]``, ``[environment]``, ``[integrator]`` (with
+``[integrator.control]``) and ``[output]`` are sections of the ensemble tree and are decoded by
+its codec (:mod:`fragmodel.schema`), as the API body and the stored spec are; ``[fragment]`` and
+``[aero]`` describe objects the tree only refers to and keep their parsers here, on the codec's
+value checks.
 
 Example::
 
@@ -81,13 +85,6 @@ _AERO_KEYS = {
     "constant": ("method", "cd", "reference_area_m2"),
     "none": ("method",),
 }
-_INITIAL_KEYS = ("position_m", "velocity_m_s", "attitude", "quaternion", "euler_deg",
-                 "angular_velocity_body_rad_s", "angular_velocity_body_deg_s")
-_STOP_KEYS = ("horizontal_speed_m_s", "speed_m_s", "distance_m", "ground", "time_s")
-_ENV_KEYS = ("atmosphere", "temperature_k", "pressure_pa", "gas_constant_j_kg_k", "gamma", "start_altitude_m",
-             "gravity", "wind_m_s")
-_INTEGRATOR_KEYS = ("method", "dt_s", "rtol", "atol", "dt_max_s", "dt_first_s", "max_steps")
-_OUTPUT_KEYS = ("drift_stations_m", "drift_station_every_m", "drift_station_to_m", "history_every")
 
 
 # ----------------------------------------------------------------------------- helpers
