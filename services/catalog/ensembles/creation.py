@@ -11,6 +11,7 @@ from __future__ import annotations
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from fragmodel.aero import table_for_fragment
 from services.catalog.aero import service as aero
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
@@ -38,7 +39,7 @@ def _enqueue_batches(*, session: Session, ensemble: Ensemble, start: int, stop: 
     return ids
 
 
-def _check_n(n: int, max_members: int, field: str) -> None:
+def _check_n(n: object, max_members: int, field: str) -> None:
     if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
         raise Invalid(f"{field} must be a positive integer, got {n!r}", field=field)
     if n > max_members:
@@ -99,8 +100,6 @@ def create_ensemble(
     science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=False)
     moved_from = None
     if table is not None:
-        from fragmodel.aero import table_for_fragment
-
         table = table_for_fragment(table, science, warn=False)
         # Flown with its moments moved to the centre of mass (issue 9): not the same computation
         # as an ensemble stored before, which flew the file's moments as they were.
@@ -141,6 +140,8 @@ def extend_ensemble(
         raise Invalid(f"additional must be a positive integer, got {additional!r}", field="additional")
     # Lock the row: two concurrent extensions get consecutive, non-overlapping index ranges.
     locked = session.scalar(select(Ensemble).where(Ensemble.id == ensemble.id).with_for_update())
+    if locked is None:  # deleted since the request read it
+        raise NotFound(f"ensemble {ensemble.id} not found")
     session.refresh(locked)
     if locked.status == "failed":
         raise Conflict(f"ensemble {locked.id} failed ({locked.error}); create a new one")

@@ -33,6 +33,8 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
     rows, _ = list_members(session=session, conditions=member_conditions(ensemble_id=ensemble.id), limit=None)
     if not rows:
         raise Conflict(f"ensemble {ensemble.id} has no members yet ({ensemble.status})")
+    # Imported when a figure is asked for, not with the module: fragmodel.plots loads matplotlib
+    # (~1.4 s measured, and tens of MB), which no other request and no job of the API or worker needs.
     try:
         from fragmodel.plots import ensemble as plots
     except ImportError as exc:  # pragma: no cover - plots are part of the package

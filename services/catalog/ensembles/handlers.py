@@ -15,6 +15,9 @@ import numpy as np
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from fragmodel.ensemble.run import run_members
+from fragmodel.ensemble.spec import EnsembleSpec
+from services.catalog.aero.models import AeroDatabase
 from services.catalog.db import insert_or_skip, utcnow
 from services.catalog.ensembles.members import INSERT_ROWS, _member_rows
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
@@ -24,14 +27,12 @@ from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
 
 #: (ensemble input hash, members requested, aero table blob) -> EnsembleSpec, per process
-_SPECS: dict[tuple, object] = {}
+_SPECS: dict[tuple, EnsembleSpec] = {}
 
 
-def _spec(session, ctx: JobContext, ensemble: Ensemble):
+def _spec(session: Session, ctx: JobContext, ensemble: Ensemble) -> EnsembleSpec:
     """The ensemble's spec, built once per process (a worker runs many batches of one ensemble;
     extending it changes ``n_requested`` and so the key)."""
-    from services.catalog.aero.models import AeroDatabase
-
     table_sha = None
     if ensemble.aero_database_id is not None:
         db = session.get(AeroDatabase, ensemble.aero_database_id)
@@ -47,20 +48,18 @@ def _spec(session, ctx: JobContext, ensemble: Ensemble):
 
 
 def run_batch(ctx: JobContext) -> list[int]:
-    from fragmodel.ensemble.run import run_members
-
     p = ctx.payload
     with ctx.sessions() as session:
-        ensemble = session.get(Ensemble, ctx.ensemble_id)
+        ensemble = session.get(Ensemble, ctx.ensemble)
         if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
+            raise ValueError(f"ensemble {ctx.ensemble} no longer exists")
         spec = _spec(session, ctx, ensemble)
         queued = ensemble.status == "queued"
     if queued:  # visible progress; one transaction fewer for every later batch
         with ctx.sessions.begin() as session:
             session.execute(
                 update(Ensemble)
-                .where(Ensemble.id == ctx.ensemble_id, Ensemble.status == "queued")
+                .where(Ensemble.id == ctx.ensemble, Ensemble.status == "queued")
                 .values(status="running", started_at=utcnow())
             )
     t0 = time.perf_counter()
@@ -79,23 +78,23 @@ def run_batch(ctx: JobContext) -> list[int]:
         # and the fenced finish below (FOR NO KEY UPDATE does not conflict with KEY SHARE). Before,
         # the whole insert ran under FOR UPDATE: one ensemble landed at most ~1,700 members/s
         # however many workers flew it (docs/benchmarks.md, the fleet).
-        values = _member_rows(ctx.ensemble_id, results, shas)
+        values = _member_rows(ctx.ensemble, results, shas)
         # One statement shape for every batch (executemany; SQLAlchemy's insertmanyvalues sends
         # multi-row INSERTs of INSERT_ROWS rows and caches the compiled form: compiling a fresh
         # VALUES list per batch cost ~35 ms a job). Conflicting rows are skipped and not returned.
         stmt = insert_or_skip(
             session, TrajectoryMember, index_elements=["ensemble_id", "member_index"]
         ).returning(TrajectoryMember.member_index)
-        inserted = []
+        inserted = 0
         for k in range(0, len(values), INSERT_ROWS):
-            inserted += session.execute(stmt, values[k : k + INSERT_ROWS]).all()
+            inserted += len(session.execute(stmt, values[k : k + INSERT_ROWS]).all())
         ensemble = session.scalar(
-            select(Ensemble).where(Ensemble.id == ctx.ensemble_id).with_for_update(key_share=True)
+            select(Ensemble).where(Ensemble.id == ctx.ensemble).with_for_update(key_share=True)
         )
         if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble_id} no longer exists")
+            raise ValueError(f"ensemble {ctx.ensemble} no longer exists")
         ctx.finish(session)
-        ensemble.n_done = ensemble.n_done + len(inserted)
+        ensemble.n_done = ensemble.n_done + inserted
         ensemble.compute_time_s = (ensemble.compute_time_s or 0.0) + wall
         finished = ensemble.n_done >= ensemble.n_requested
         last = (ensemble.summary or {}).get("refreshed_at")
