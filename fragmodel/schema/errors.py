@@ -24,7 +24,8 @@ class SchemaError(ValueError):
         self.path = path
         self.problem = problem
         self.where = where
-        super().__init__(f"{path or where}: {problem}")
+        head = path or where
+        super().__init__(f"{head}: {problem}" if head else problem)
 
     def __reduce__(self):
         return (type(self), (self.path, self.problem, self.where))
