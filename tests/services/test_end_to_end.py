@@ -50,8 +50,8 @@ def test_example_fragment_from_upload_to_csv_export(client):
             "n": 20,
             "seed": 2024,
             "stop": {"horizontal_speed_m_s": V_STOP},
-            "sampling": {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 1000.0}},
-            "options": {"drift_stations_m": [10.0, 30.0]},
+            "angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 1000.0},
+            "output": {"drift_stations_m": [10.0, 30.0]},
         },
     )
     assert ens.status_code in (200, 202), ens.text

@@ -80,8 +80,8 @@ def _ensemble(client, fragment, table, **over):
         "n": 6,
         "seed": 3,
         "stop": {"distance_m": 10.0, "time_s": 0.002},
-        "sampling": {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 3000.0}},
-        "options": {"drift_stations_m": [2.0, 8.0]},
+        "angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 3000.0},
+        "output": {"drift_stations_m": [2.0, 8.0]},
     }
     body.update(over)
     r = client.post("/ensembles", json=body)
@@ -103,7 +103,7 @@ def with_history(client, fragment, mach34):
         fragment,
         mach34,
         stop={"distance_m": 4.0},
-        options={"history_every": 5, "drift_stations_m": [2.0]},
+        output={"history_every": 5, "drift_stations_m": [2.0]},
     )
 
 
@@ -232,5 +232,5 @@ def test_table_warnings_reach_the_table_and_its_ensembles(client, fragment):
     assert t["status"] == "ready", t
     w = _kinds(t["warnings"])
     assert w["subsonic_extrapolated"]["mach"] == [0.8] and "0.8" in w["subsonic_extrapolated"]["message"], t
-    e = _ensemble(client, fragment, t, n=2, stop={"time_s": 0.0005}, options={})
+    e = _ensemble(client, fragment, t, n=2, stop={"time_s": 0.0005}, output={})
     assert _kinds(e["warnings"])["subsonic_extrapolated"]["source"] == "aero_database"

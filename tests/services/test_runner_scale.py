@@ -244,7 +244,7 @@ def test_an_embedded_restart_resumes_interrupted_work_within_seconds(tmp_path, h
                 "seed": 33,
                 "stop": {"horizontal_speed_m_s": 1500.0},
                 "aero": {"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4},
-                "options": {"integrator": {"method": "rk4", "dt_s": 1e-6}},
+                "integrator": {"method": "rk4", "dt_s": 1e-6},
             },
         )
         t0 = time.monotonic()

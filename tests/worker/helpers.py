@@ -26,10 +26,10 @@ def ensemble_body(fragment_id: int, n: int, seed: int, dt_s: float | None = None
         "seed": seed,
         "stop": {"horizontal_speed_m_s": 1500.0},
         "aero": {"kind": "constant_drag", "cd": 1.0, "reference_area_m2": 3e-4},
-        "sampling": {"angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 5000.0}},
+        "angular_speed_deg_s": {"kind": "uniform", "low": 0.0, "high": 5000.0},
     }
     if dt_s is not None:
-        body["options"] = {"integrator": {"method": "rk4", "dt_s": dt_s}}
+        body["integrator"] = {"method": "rk4", "dt_s": dt_s}
     return body
 
 
