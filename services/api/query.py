@@ -32,6 +32,7 @@ import math
 from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -217,9 +218,9 @@ def to_bytes(rows: list[dict], fmt: str) -> bytes:
             [(c, pa.string() if c in text else pa.int64() if c in ints else pa.float64()) for c in COLUMNS]
         )
         table = pa.table(cols, schema=schema)
-        buf = io.BytesIO()
-        pq.write_table(table, buf)
-        return buf.getvalue()
+        out = io.BytesIO()
+        pq.write_table(table, out)
+        return out.getvalue()
     raise ValueError(f"unknown format {fmt!r}; use csv, parquet or json")
 
 
@@ -325,7 +326,7 @@ def _quantile_plot(
     return path
 
 
-def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | None = None) -> dict[str, Path]:
+def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | None = None) -> dict[str, Any]:
     """Draw :data:`FIGURES` for the rows that have ensemble statistics; returns name -> path.
 
     ``range_m``: the station of the speed-at-range figures (default: the farthest drift station
@@ -342,18 +343,19 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
     info = [one_dof_inputs(client, r) for r in rows]
     L = np.array([r["characteristic_length_m"] for r in rows])
     m = np.array([r["mass_kg"] for r in rows])
-    have = [i for i, v in enumerate(info) if v is not None]
-    kappa = float(np.median([L[i] * info[i]["b_over_m"] for i in have])) if have else None
+    known = {i: v for i, v in enumerate(info) if v is not None}  # the rows with 1DOF inputs
+    have = list(known)
+    kappa = float(np.median([L[i] * known[i]["b_over_m"] for i in have])) if have else None
     c_lm = float(np.median(L**3 / m))
     Ls = np.geomspace(L.min() * 0.8, L.max() * 1.25, 100)
     ms = Ls**3 / c_lm
 
     # each fragment's own 1DOF distance (its own v0 and stop speed); the trend line for the most
     # common (v0, v_stop) of the plotted ensembles
-    with_stop = [i for i in have if info[i]["v_stop_m_s"]]
+    with_stop = [i for i in have if known[i]["v_stop_m_s"]]
     trend_d = own_d = None
     if kappa and with_stop:
-        pairs = [(round(info[i]["v0_m_s"], 6), round(info[i]["v_stop_m_s"], 6)) for i in with_stop]
+        pairs = [(round(known[i]["v0_m_s"], 6), round(known[i]["v_stop_m_s"], 6)) for i in with_stop]
         (v0, vs), k = Counter(pairs).most_common(1)[0]
         label = f"1DOF trend, kappa = median(L b/m) = {kappa:.3g}, {v0:g} to {vs:g} m/s"
         if k < len(rows):
@@ -361,7 +363,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         trend_d = (Ls, Ls * math.log(v0 / vs) / kappa, label)
         own_d = (
             [L[i] for i in with_stop],
-            [math.log(info[i]["v0_m_s"] / info[i]["v_stop_m_s"]) / info[i]["b_over_m"] for i in with_stop],
+            [math.log(known[i]["v0_m_s"] / known[i]["v_stop_m_s"]) / known[i]["b_over_m"] for i in with_stop],
             [m[i] for i in with_stop],
         )
     lo = [r["distance_p05_m"] for r in rows]
@@ -401,7 +403,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
     if range_m is None:
         common = None
         for i in have:
-            st = set(info[i]["stations_m"])
+            st = set(known[i]["stations_m"])
             common = st if common is None else common & st
         range_m = max(common) if common else None
     if range_m is None:
@@ -418,16 +420,16 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
     Lk, mk = L[keep], m[keep]
     trend_v = own_v = None
     if kappa and have:
-        v0 = Counter(round(info[i]["v0_m_s"], 6) for i in have).most_common(1)[0][0]
+        v0 = Counter(round(known[i]["v0_m_s"], 6) for i in have).most_common(1)[0][0]
         trend_v = (
             Ls,
             v0 * np.exp(-kappa * range_m / Ls),
             f"1DOF trend v0 exp(-kappa d / L), kappa = {kappa:.3g}, v0 = {v0:g} m/s",
         )
-        idx = [i for i in keep if info[i] is not None]
+        idx = [i for i in keep if i in known]
         own_v = (
             [L[i] for i in idx],
-            [info[i]["v0_m_s"] * math.exp(-info[i]["b_over_m"] * range_m) for i in idx],
+            [known[i]["v0_m_s"] * math.exp(-known[i]["b_over_m"] * range_m) for i in idx],
             [m[i] for i in idx],
         )
     title = f"speed at {range_m:g} m, {len(keep)} fragments"
