@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import io
 import logging
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, BackgroundTasks, Query, Response
 
@@ -40,7 +40,7 @@ from services.catalog.ensembles.members import MEMBER_SORTABLE
 router = APIRouter(tags=["ensembles"])
 log = logging.getLogger("fragcat.api")
 
-_404 = {404: {"model": ErrorBody}}
+_404: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}}
 
 
 _v1_logged = False
