@@ -14,6 +14,8 @@ import copy
 import json
 import math
 
+import numpy as np
+
 from fragmodel.schema.errors import SchemaError, did_you_mean, join_path
 from fragmodel.schema.fields import (
     AERO_DEFAULT,
@@ -63,16 +65,9 @@ MISSING = _Missing()
 
 def is_number(v) -> bool:
     """A finite real number that is not a bool (numpy scalars included)."""
-    if isinstance(v, bool):
+    if isinstance(v, bool | np.bool_):
         return False
-    try:
-        import numpy as np
-
-        if isinstance(v, np.bool_):
-            return False
-        ok = isinstance(v, int | float | np.integer | np.floating)
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        ok = isinstance(v, int | float)
+    ok = isinstance(v, int | float | np.integer | np.floating)
     try:
         return ok and math.isfinite(v)
     except OverflowError:  # an int beyond the float range
@@ -80,8 +75,6 @@ def is_number(v) -> bool:
 
 
 def _is_int(v) -> bool:
-    import numpy as np
-
     return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
 
 
@@ -300,8 +293,6 @@ def decode_section(name: str, d=MISSING, path: str | None = None, where: str = "
 
 
 def _initial_spellings(values: dict, given: frozenset) -> None:
-    import numpy as np
-
     if values.get("euler_deg") is not None:
         from fragmodel.frames import matrix_to_quat, rotation_matrix_ypr
 
@@ -317,8 +308,6 @@ def _initial_spellings(values: dict, given: frozenset) -> None:
 def _output_spellings(values: dict) -> None:
     every = values.get("drift_station_every_m")
     if every is not None:
-        import numpy as np
-
         to = values["drift_station_to_m"]
         k = np.arange(1, int(math.floor(to / every + 1e-9)) + 1)
         values["drift_stations_m"] = [float(x) for x in every * k]
