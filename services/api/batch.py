@@ -164,7 +164,8 @@ class Template:
     source: str
     table: dict | None  # the aero-databases POST body (without the fragment), or None
     aero: dict | None  # the analytic model of POST /ensembles when there is no table
-    ensembles: list[dict]  # [{label, n, seed, stop, sampling, options}]
+    ensembles: list[dict]  # POST /ensembles trees (fragmodel.schema v2) without the ids and aero
+    table_rate_damping: bool = False  # fly the table with its rate derivatives (aero.rate_damping)
 
 
 # ------------------------------------------------------------------------------ template
@@ -214,25 +215,12 @@ def parse_template(doc: dict, source: str = "<template>") -> Template:
         history_every=int(cfg.history_every),
     )
     kw = {k: v for k, v in base.items() if k not in ("stops", "environment", "integrator", "rate_damping")}
-    spec = EnsembleSpec(aero=NoAero(), config=flight, **kw).to_dict()
-    sampling = {
-        k: spec[k]
-        for k in (
-            "initial",
-            "attitude",
-            "angular_speed_deg_s",
-            "speed_sigma_m_s",
-            "direction_cone_deg",
-            "scale",
-        )
-        if spec.get(k) is not None
-    }
-    config = spec["config"]
-    options = {
-        k: config[k]
-        for k in ("environment", "integrator", "rate_damping", "drift_stations_m", "history_every")
-    }
-    stop = {k: v for k, v in config["stops"].items() if v is not None and v is not False}
+    # the v2 ensemble tree of the template (fragmodel.schema; upgrade passes a v2 tree through)
+    from fragmodel import schema
+
+    tree = schema.upgrade(EnsembleSpec(aero=NoAero(), config=flight, **kw).to_dict())
+    rate_damping = bool(tree["aero"].get("rate_damping", False))
+    tree = {k: v for k, v in tree.items() if k not in ("version", "aero", "n", "seed", "label")}
     table = analytic = None
     if method == "newtonian":
         table = {
@@ -257,28 +245,22 @@ def parse_template(doc: dict, source: str = "<template>") -> Template:
         }
     else:
         analytic = {"kind": "none"}
-    ensembles = [
-        {
-            "label": "orientation",
-            "n": int(base["n"]),
-            "seed": int(base["seed"]),
-            "stop": stop,
-            "sampling": sampling,
-            "options": options,
-        }
-    ]
+    if rate_damping:  # the table's (or the model's) rate derivatives: aero.rate_damping
+        if analytic is not None:
+            analytic["rate_damping"] = True
+    ensembles = [{"label": "orientation", "n": int(base["n"]), "seed": int(base["seed"]), **tree}]
     for v in cfg.spin_speeds_deg_s or []:
         ensembles.append(
             {
+                **tree,
                 "label": f"spin-{v:g}",
                 "n": int(cfg.spin_n or base["n"]),
                 "seed": int(base["seed"]),
-                "stop": stop,
-                "sampling": {**sampling, "angular_speed_deg_s": float(v)},
-                "options": options,
+                "angular_speed_deg_s": float(v),
             }
         )
-    return Template(source=source, table=table, aero=analytic, ensembles=ensembles)
+    return Template(source=source, table=table, aero=analytic, ensembles=ensembles,
+                    table_rate_damping=rate_damping and table is not None)
 
 
 # ------------------------------------------------------------------------------ manifest
@@ -455,6 +437,8 @@ def read_manifest(
                     if v is not None:
                         row.stop[key] = v
         if len(problems) == bad_before:
+            problems.extend(check_overrides(template, row, fname))
+        if len(problems) == bad_before:
             rows.append(row)
     if not rows and not problems:
         problems.append(Problem(fname, 0, "rows", "the manifest has a header but no rows"))
@@ -555,26 +539,59 @@ def _fragment(client, row: Row):
     )
 
 
+#: Manifest columns that override a field of the template's ensemble tree: column -> tree path
+#: (``speed_m_s`` scales ``initial.velocity_m_s`` to that speed, keeping the template's direction).
+OVERRIDE_COLUMNS = {"n": "n", "speed_m_s": "initial.velocity_m_s", "stop": "stop"}
+
+
+def _override(tree: dict, row: Row) -> dict:
+    out = json.loads(json.dumps(tree))  # a deep copy of plain JSON
+    if row.n is not None:
+        out["n"] = row.n
+    if row.speed_m_s is not None:
+        v = out.setdefault("initial", {}).get("velocity_m_s") or [2500.0, 0.0, 0.0]
+        norm = math.sqrt(sum(x * x for x in v)) or 1.0
+        out["initial"]["velocity_m_s"] = [row.speed_m_s * x / norm for x in v]
+    if row.stop:
+        out["stop"] = {**out.get("stop", {}), **row.stop}
+    return out
+
+
+def column_of(path: str) -> str:
+    """The manifest column behind a tree path (``stop.speed_m_s`` -> ``stop``), or the path."""
+    for column, prefix in OVERRIDE_COLUMNS.items():
+        if path == prefix or path.startswith(prefix + ".") or path.startswith(prefix + "["):
+            return column
+    return path or "row"
+
+
+def check_overrides(template: Template, row: Row, fname: str) -> list[Problem]:
+    """The row's overrides put into each of the template's trees and decoded by the codec: a
+    refused value is a problem naming the file, the row and the manifest column."""
+    from fragmodel import schema
+
+    problems = []
+    for e in template.ensembles:
+        tree = _override(e, row)
+        tree["aero"] = {"kind": "table"} if template.table is not None else dict(template.aero or {})
+        try:
+            schema.decode_ensemble(tree, where=fname)
+        except schema.SchemaError as exc:
+            p = Problem(fname, row.line, column_of(exc.path), f"{exc.path}: {exc.problem}")
+            if p not in problems:
+                problems.append(p)
+    return problems
+
+
 def ensemble_bodies(template: Template, row: Row, fragment_id: int, table_id: int | None) -> list[dict]:
-    """The POST /ensembles bodies of one row (the template's ensembles with the row's overrides)."""
+    """The POST /ensembles bodies of one row (the template's trees with the row's overrides)."""
     out = []
     for e in template.ensembles:
-        sampling = json.loads(json.dumps(e["sampling"]))
-        if row.speed_m_s is not None:
-            v = sampling.setdefault("initial", {}).get("velocity_m_s") or [2500.0, 0.0, 0.0]
-            norm = math.sqrt(sum(x * x for x in v)) or 1.0
-            sampling["initial"]["velocity_m_s"] = [row.speed_m_s * x / norm for x in v]
-        body = {
-            "fragment_id": fragment_id,
-            "n": row.n or e["n"],
-            "seed": e["seed"],
-            "stop": {**e["stop"], **row.stop},
-            "sampling": sampling,
-            "options": e["options"],
-            "label": e["label"],
-        }
+        body = {"fragment_id": fragment_id, **_override(e, row)}
         if table_id is not None:
             body["aero_database_id"] = table_id
+            if template.table_rate_damping:
+                body["aero"] = {"kind": "table", "rate_damping": True}
         else:
             body["aero"] = template.aero
         out.append(body)

@@ -16,7 +16,9 @@ answers each status, not from a list kept by hand:
 * PNG figures, mesh downloads, CSV and Parquet exports: a declared media type without a schema
   gets ``{"type": "string", "format": "binary"}`` (``{"type": "string"}`` for ``text/*``), so
   generators return bytes instead of dropping the response;
-* 422 and 503 everywhere (bad input; database unavailable), 401 where a key is checked.
+* 422 and 503 everywhere (bad input; database unavailable), 401 where a key is checked;
+* an object default of a property that may hold a model (the ensemble tree's ``scale``,
+  ``integrator.atol``) is given as ``x-default`` (generators refuse such defaults).
 
 ``tests/client/test_generated_client.py`` generates a client with openapi-python-client from a
 running server's ``/openapi.json``, installs it and runs a workflow with it.
@@ -123,8 +125,25 @@ def build(app: FastAPI, reads_need_key: bool) -> dict:
                     existing["content"] = {"application/json": {"schema": ERROR_REF}}
             if not security:
                 responses.pop("401", None)
-    doc.setdefault("components", {}).setdefault("schemas", {})
+    schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+    _object_defaults_as_extension(schemas)
     return doc
+
+
+def _refers_to_a_model(schema) -> bool:
+    return "$ref" in str(schema)
+
+
+def _object_defaults_as_extension(schemas: dict) -> None:
+    """A property that may hold a model (``scale``: a number or a distribution table;
+    ``integrator.atol``: a number or one per state group) and has an object default: the default
+    goes to ``x-default`` (its description says it too). JSON Schema allows any default, but
+    openapi-python-client drops the whole model ("ModelProperty cannot have a default value"),
+    and with it ``POST /ensembles``."""
+    for schema in schemas.values():
+        for prop in (schema.get("properties") or {}).values():
+            if isinstance(prop.get("default"), dict) and _refers_to_a_model(prop):
+                prop["x-default"] = prop.pop("default")
 
 
 def install(app: FastAPI, reads_need_key: bool) -> None:

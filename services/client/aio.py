@@ -24,7 +24,7 @@ import httpx
 from services.api.aero.schemas import AeroDatabasePublic
 from services.api.ensembles.schemas import CataloguePublic, EnsembleCreate, EnsemblePublic, MembersPublic
 from services.api.fragments.schemas import FragmentCreate, FragmentPublic, FragmentsPublic
-from services.client.client import RETRY_EXCEPTIONS, _drop_none, _rewind, checked, retry_delay
+from services.client.client import RETRY_EXCEPTIONS, _drop_none, _rewind, checked, ensemble_body, retry_delay
 from services.client.errors import JobFailed, WaitTimeout
 
 log = logging.getLogger("fragcat.client")
@@ -178,11 +178,13 @@ class AsyncCatalogueClient:
         )
 
     async def create_ensemble(self, body: EnsembleCreate | dict | None = None, **fields) -> EnsemblePublic:
-        """From an :class:`EnsembleCreate`, its dict, or its fields as keywords."""
-        model = body if isinstance(body, EnsembleCreate) else EnsembleCreate(**{**(body or {}), **fields})
-        r = await self.request(
-            "POST", "/ensembles", idempotent=True, json=model.model_dump(mode="json", exclude_none=True)
-        )
+        """From an :class:`EnsembleCreate`, its dict, or its fields as keywords (the ensemble
+        tree's names, as :meth:`CatalogueClient.create_ensemble`; keywords override the dict)."""
+        if isinstance(body, EnsembleCreate):
+            json_body = ensemble_body(body)
+        else:
+            json_body = {**(body or {}), **_drop_none(fields)}
+        r = await self.request("POST", "/ensembles", idempotent=True, json=json_body)
         return EnsemblePublic.model_validate(r.json())
 
     async def get_ensemble(self, ensemble_id: int) -> EnsemblePublic:

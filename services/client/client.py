@@ -66,6 +66,16 @@ FIGURE_NAMES = (
 )
 
 
+def ensemble_body(fragment_id: int | EnsembleCreate | dict, **fields: Any) -> dict:
+    """The JSON body of ``POST /ensembles``: an :class:`EnsembleCreate` as its fields given, a
+    dict as it is, or ``fragment_id`` and the tree's fields (None = not given: the default)."""
+    if isinstance(fragment_id, EnsembleCreate):
+        return fragment_id.model_dump(mode="json", exclude_unset=True)
+    if isinstance(fragment_id, dict):
+        return dict(fragment_id)
+    return {"fragment_id": fragment_id, **_drop_none(fields)}
+
+
 def _drop_none(d: dict) -> dict:
     return {k: v for k, v in d.items() if v is not None}
 
@@ -346,37 +356,26 @@ class CatalogueClient:
         stop: dict | None = None,
         aero_database_id: int | None = None,
         aero: dict | None = None,
-        seed: int = 0,
-        sampling: dict | None = None,
-        options: dict | None = None,
-        label: str = "ensemble",
+        seed: int | None = None,
+        label: str | None = None,
+        **tree: Any,
     ) -> EnsemblePublic:
         """Request a Monte Carlo ensemble (202; 200 with the existing one for a repeat).
 
-        Either give the fields, or a whole :class:`EnsembleCreate` (or its dict) as the first
-        argument. ``stop`` e.g. ``{"horizontal_speed_m_s": 1000}``; ``aero_database_id`` a ready
-        table of the fragment, or ``aero`` an analytic model (``{"kind": "constant_drag", "cd":
-        1.2, "reference_area_m2": 3e-4}``).
+        Either give the fields, or a whole body (an :class:`EnsembleCreate` or its dict) as the
+        first argument. The fields are those of the ensemble tree (``fragmodel.schema``, the names
+        of a study TOML's ``[ensemble]``): ``n``, ``stop`` (e.g. ``{"horizontal_speed_m_s":
+        1000}``), ``seed``, ``label``, and as keywords ``initial``, ``environment``,
+        ``integrator``, ``output`` (e.g. ``{"drift_stations_m": [10, 20], "history_every": 20}``),
+        ``attitude``, ``angular_speed_deg_s``, ``speed_sigma_m_s``, ``direction_cone_deg``,
+        ``scale``; ``aero_database_id`` a ready table of the fragment (``aero={"kind": "table",
+        "rate_damping": True}`` to damp with it), or ``aero`` an analytic model (``{"kind":
+        "constant_drag", "cd": 1.2, "reference_area_m2": 3e-4}``). The server validates (a bad
+        field is an :class:`InvalidError` naming its path, e.g. ``stop.speed_m_s``).
         """
-        if isinstance(fragment_id, EnsembleCreate):
-            body = fragment_id
-        elif isinstance(fragment_id, dict):
-            body = EnsembleCreate(**fragment_id)
-        else:
-            body = EnsembleCreate(
-                fragment_id=fragment_id,
-                aero_database_id=aero_database_id,
-                aero=aero,
-                n=n,
-                seed=seed,
-                stop=stop or {},
-                sampling=sampling or {},
-                options=options or {},
-                label=label,
-            )
-        r = self.request(
-            "POST", "/ensembles", idempotent=True, json=body.model_dump(mode="json", exclude_none=True)
-        )
+        r = self.request("POST", "/ensembles", idempotent=True,
+                         json=ensemble_body(fragment_id, n=n, stop=stop, aero_database_id=aero_database_id,
+                                            aero=aero, seed=seed, label=label, **tree))
         return EnsemblePublic.model_validate(r.json())
 
     def get_ensemble(self, ensemble_id: int) -> EnsemblePublic:

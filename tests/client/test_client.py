@@ -60,9 +60,10 @@ def test_workflow_typed_and_deduplicated(catalogue):
             n=8,
             seed=5,
             stop={"horizontal_speed_m_s": 1500.0},
-            options={"drift_stations_m": [5.0], "history_every": 40},
+            output={"drift_stations_m": [5.0], "history_every": 40},
         )
         assert isinstance(ens, EnsemblePublic) and ens.n_requested == 8
+        assert ens.spec["output"] == {"drift_stations_m": [5.0], "history_every": 40}
         ens = cat.wait_ensemble(ens, timeout_s=180)
         assert ens.status == "done" and ens.n_done == 8
         stats = cat.statistics(ens.id)
@@ -90,9 +91,11 @@ def test_workflow_typed_and_deduplicated(catalogue):
             "n": 8,
             "seed": 5,
             "stop": {"horizontal_speed_m_s": 1500.0},
-            "options": {"drift_stations_m": [5.0], "history_every": 40},
+            "output": {"drift_stations_m": [5.0], "history_every": 40},
         }
         assert cat.create_ensemble(repeat).id == ens.id, "the same request is the same ensemble"
+        v1 = {**{k: v for k, v in repeat.items() if k != "output"}, "options": repeat["output"]}
+        assert cat.create_ensemble(v1).id == ens.id, "the deprecated v1 body is still the same request"
 
         rows = cat.query(tag=tag, sort="-mass_kg")
         assert [r["fragment_id"] for r in rows] == [f.id for f in listed.data]

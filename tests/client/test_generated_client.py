@@ -69,9 +69,16 @@ WORKFLOW = textwrap.dedent(
         table = get_aero_database.sync(frag.id, table.id, client=c)
     out["table_status"] = table.status
 
-    ens = create_ensemble.sync(client=c, body=EnsembleCreate.from_dict({
+    body = EnsembleCreate.from_dict({
         "fragment_id": frag.id, "aero_database_id": table.id, "n": 6, "seed": 2,
-        "stop": {"horizontal_speed_m_s": 1500.0}}))
+        "stop": {"horizontal_speed_m_s": 1500.0}, "output": {"drift_stations_m": [5.0]},
+        "integrator": {"method": "rk4", "dt_s": 1e-5}})
+    # the tree's sections are generated classes with typed attributes, not free-form dicts
+    out["tree_types"] = [type(body.stop).__name__, type(body.output).__name__, type(body.integrator).__name__]
+    out["stop_speed"] = body.stop.horizontal_speed_m_s
+    out["stations"] = list(body.output.drift_stations_m)
+    out["method"] = str(getattr(body.integrator.method, "value", body.integrator.method))
+    ens = create_ensemble.sync(client=c, body=body)
     t0 = time.monotonic()
     while ens.status not in ("done", "failed") and time.monotonic() - t0 < 120:
         time.sleep(0.3)
@@ -172,5 +179,7 @@ def test_generated_client_builds_installs_and_works(server, tmp_path):
     assert out["fragment_status"] == 201 and out["fragment_name"] == "generated", out
     assert out["table_status"] == "ready" and out["ensemble_status"] == "done" and out["n_done"] == 6, out
     assert out["members"] == list(range(6)) and all(d > 0 for d in out["distance_m"]), out
+    assert out["stop_speed"] == 1500.0 and out["stations"] == [5.0] and out["method"] == "rk4", out
+    assert not any(t.endswith("AdditionalProperties") or t == "dict" for t in out["tree_types"]), out
     assert out["png_signature"] == "89504e470d0a1a0a" and out["png_bytes"] > 5000, out
     assert out["missing_figure"] == [404, "not_found"], out

@@ -164,7 +164,7 @@ def test_browse_filter_open_and_watch_progress(server, driver, tmp_path):
             n=200,
             seed=3,
             stop={"horizontal_speed_m_s": 1200.0},
-            options={"drift_stations_m": [5.0, 10.0], "history_every": 50},
+            output={"drift_stations_m": [5.0, 10.0], "history_every": 50},
             label="orientation",
         )
 
