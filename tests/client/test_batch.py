@@ -280,3 +280,22 @@ def test_bad_key_or_unreachable_server_is_one_line(server, tmp_path):
     assert r.returncode == 2 and "cannot reach the catalogue" in r.stderr and "Traceback" not in r.stderr, (
         r.stderr
     )
+
+
+def test_manifest_overrides_are_tree_paths_checked_by_the_codec():
+    """The per-row columns override fields of the template's ensemble tree (``n`` -> ``n``,
+    ``speed_m_s`` -> ``initial.velocity_m_s``, ``stop`` -> ``stop.*``); a value the codec refuses is
+    a problem naming the file, the row and the manifest column, before anything is sent."""
+    template = batch.parse_template(__import__("tomllib").loads(TEMPLATE))
+    assert all("sampling" not in e and "options" not in e for e in template.ensembles)
+    row = batch.Row(line=7, name="r", n=4, speed_m_s=2000.0, stop={"time_s": 1.5})
+    table_id = None if template.table is None else 9
+    (body,) = batch.ensemble_bodies(template, row, fragment_id=3, table_id=table_id)
+    assert body["n"] == 4 and body["stop"]["time_s"] == 1.5
+    v = body["initial"]["velocity_m_s"]
+    assert abs(sum(x * x for x in v) ** 0.5 - 2000.0) < 1e-9
+    assert batch.check_overrides(template, row, "m.csv") == []
+    bad = batch.Row(line=7, name="r", stop={"time_s": -1.0, "ground": True})
+    (p,) = batch.check_overrides(template, bad, "m.csv")
+    assert (p.file, p.row, p.column) == ("m.csv", 7, "stop") and "stop.time_s" in p.reason, p
+    assert batch.column_of("initial.velocity_m_s[0]") == "speed_m_s" and batch.column_of("n") == "n"
