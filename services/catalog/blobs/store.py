@@ -206,7 +206,7 @@ class BlobStore:
     # Arrays: one .npz per blob, the database keeps only what is queried.
     def put_arrays(self, *, session: Session, arrays: dict[str, np.ndarray]) -> str:
         buf = io.BytesIO()
-        np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
+        np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
         return self.put(session=session, data=buf.getvalue(), media_type=NPZ_MEDIA_TYPE)
 
     def get_arrays(self, sha256: str) -> dict[str, np.ndarray]:
