@@ -189,15 +189,16 @@ def decode_value(f: Field, v, path: str, where: str = "ensemble"):
     raise AssertionError(t)  # pragma: no cover
 
 
-def check_keys(d: dict, allowed, path: str, where: str = "ensemble") -> None:
-    """Refuse the first key of ``d`` not in ``allowed`` with a did-you-mean."""
+def check_keys(d: dict, allowed, path: str, where: str = "ensemble", *, tree: bool = False) -> None:
+    """Refuse the first key of ``d`` not in ``allowed`` with a did-you-mean (``tree``: ``d`` is
+    a table of the ensemble tree, so a key renamed in version 2 gets its new name as the hint)."""
     from fragmodel.schema.fields import RENAMED
 
     allowed = tuple(allowed)
     for key in d:
         if key not in allowed:
             p = join_path(path, str(key))
-            new = RENAMED.get(p)
+            new = RENAMED.get(p) if tree else None
             hint = (f"; renamed in version 2 of the ensemble tree: use {new}" if new
                     else did_you_mean(key, allowed))
             raise SchemaError(p, f"unknown key{hint}", where)
@@ -247,7 +248,7 @@ def decode_table(sec: Section, d: dict, path: str, where: str = "ensemble", *, r
         raise SchemaError(path, f"must be a table, got {type(d).__name__}", where)
     fields = tuple(sec.fields) + tuple(spellings)
     check_keys(d, tuple(f.name for f in fields) + tuple(sec.keys()[len(sec.fields):]) + tuple(extra_keys),
-               path, where)
+               path, where, tree=True)
     out = {}
     for f in fields:
         p = join_path(path, f.name)
@@ -352,7 +353,7 @@ def decode_ensemble(tree: dict, where: str = "ensemble") -> dict:
             raise SchemaError("version", "a version-1 ensemble spec: read it with fragmodel.schema.upgrade() "
                                          "(EnsembleSpec.from_dict does)", where)
     top = {f.name: f for f in ENSEMBLE_FIELDS}
-    check_keys(tree, tuple(top) + SECTION_NAMES + ("aero",), "", where)
+    check_keys(tree, tuple(top) + SECTION_NAMES + ("aero",), "", where, tree=True)
     out = decode_table(_TOP, {k: v for k, v in tree.items() if k in top}, "", where, rules="")
     out["version"] = SCHEMA_VERSION
     for name in SECTION_NAMES:
@@ -369,7 +370,7 @@ def decode_flight(tree: dict, where: str = "flight") -> dict:
     ``aero.rate_damping``) -> its canonical form ``{stop, environment, integrator, output,
     aero: {rate_damping}}``. An ``aero`` table with a ``kind`` is checked as the ensemble's."""
     tree = _top(tree, where)
-    check_keys(tree, FLIGHT_SECTIONS + ("aero",), "", where)
+    check_keys(tree, FLIGHT_SECTIONS + ("aero",), "", where, tree=True)
     out = {name: decode_section(name, tree.get(name, MISSING), name, where) for name in FLIGHT_SECTIONS}
     aero = tree.get("aero", MISSING)
     if isinstance(aero, dict) and "kind" not in aero:
