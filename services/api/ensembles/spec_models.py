@@ -16,6 +16,7 @@ whole float (``5.0``) as the codec does. Unknown keys are refused (``extra="forb
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Annotated, Any, Literal, Union
 
@@ -78,7 +79,7 @@ def _describe(f: F.Field) -> str:
     if rng and f.type not in ("bool", "string", "choice"):
         parts.append(f"range: {rng}")
     if not f.required:
-        parts.append(f"default: {f.default!r}")
+        parts.append(f"default: {json.dumps(f.default)}")  # as JSON: null, false, {"kind": ...}
     return "; ".join(parts)
 
 
