@@ -197,10 +197,16 @@ DOPRI_P = np.array([
 
 
 @nb.njit(**_LEAF)
-def derivatives(y, out, mass, inertia, inv_inertia, area, length, aero_kind, cd, coef, mach_grid,
-                alpha0, dalpha, beta0, dbeta, use_damping, cbuf, env, atm_params, atm_layers):
-    """Time derivative of the 13-state ``y`` into ``out``; returns 1 if the Mach number was
-    clamped to the table's range, else 0."""
+def derivatives(y, out, mass, inertia, inv_inertia, area, length, aero, cbuf, environment):
+    """Time derivative of the 13-state ``y`` into ``out`` for one member (``mass`` kg,
+    ``inertia``/``inv_inertia`` (3, 3), reference ``area`` m^2 and ``length`` m), the model
+    ``aero`` (:class:`Aero`) and ``environment`` (:class:`Environment`); ``cbuf`` (nc,) holds
+    the coefficients. Returns 1 if the Mach number was clamped to the table's range, else 0."""
+    aero_kind = aero.kind
+    cd = aero.cd
+    coef = aero.coef
+    use_damping = aero.use_damping
+    env = environment.env
     qw = y[IQW]
     qx = y[IQX]
     qy = y[IQY]
@@ -229,7 +235,8 @@ def derivatives(y, out, mass, inertia, inv_inertia, area, length, aero_kind, cd,
     uz = y[IVZ] - env[ENV_WZ]
     speed = math.sqrt(ux * ux + uy * uy + uz * uz)
     if aero_kind != AERO_NONE and speed > 0.0:
-        rho, a, _t, _p = atmosphere_state(atm_params, atm_layers, env[ENV_START_ALT] + y[IZ])
+        rho, a, _t, _p = atmosphere_state(environment.atm_params, environment.atm_layers,
+                                          env[ENV_START_ALT] + y[IZ])
         if aero_kind == AERO_CONSTANT:
             k = -0.5 * rho * speed * cd * area
             fx = k * ux
@@ -260,8 +267,8 @@ def derivatives(y, out, mass, inertia, inv_inertia, area, length, aero_kind, cd,
                     cbuf[3 + kk] = (coef[0, 0, kk, 3] * dx + coef[0, 0, kk, 4] * dy
                                     + coef[0, 0, kk, 5] * dz) * inv_u
             else:
-                clamped = interp_coefficients(coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                              dx, dy, dz, speed / a, cbuf)
+                clamped = interp_coefficients(coef, aero.mach_grid, aero.alpha0, aero.dalpha, aero.beta0,
+                                              aero.dbeta, dx, dy, dz, speed / a, cbuf)
             if use_damping:
                 f = length / speed
                 wp = p * f
@@ -442,18 +449,8 @@ def run_batch(state, members, aero, environment, integration):
     inv_inertia = members.inv_inertia
     area = members.area
     length = members.length
-    aero_kind = aero.kind
-    cd = aero.cd
     coef = aero.coef
-    mach_grid = aero.mach_grid
-    alpha0 = aero.alpha0
-    dalpha = aero.dalpha
-    beta0 = aero.beta0
-    dbeta = aero.dbeta
-    use_damping = aero.use_damping
     env = environment.env
-    atm_params = environment.atm_params
-    atm_layers = environment.atm_layers
     integ = integration.integ
     rtol = integration.rtol
     atol = integration.atol
@@ -510,9 +507,7 @@ def run_batch(state, members, aero, environment, integration):
         t0 = t[i]
         if fresh[i]:
             _normalise_quaternion(y0)
-            clamps[i] += derivatives(y0, f0, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef, mach_grid,
-                                     alpha0, dalpha, beta0, dbeta, use_damping, cbuf, env,
-                                     atm_params, atm_layers)
+            clamps[i] += derivatives(y0, f0, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
             fresh[i] = 0
             if use_hist:
                 _record_history(hist, hist_count, i, t0, y0)
@@ -546,9 +541,7 @@ def run_batch(state, members, aero, environment, integration):
                 h0 = min(h0, integ[INT_DT_MAX])
                 for c in range(STATE_SIZE):
                     ytmp[c] = y0[c] + h0 * f0[c]
-                derivatives(ytmp, f1, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef, mach_grid,
-                            alpha0, dalpha, beta0, dbeta, use_damping, cbuf, env, atm_params,
-                            atm_layers)
+                derivatives(ytmp, f1, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                 d2 = 0.0
                 for c in range(STATE_SIZE):
                     sc = atol[c] + rtol[c] * abs(y0[c])
@@ -578,25 +571,17 @@ def run_batch(state, members, aero, environment, integration):
                 for c in range(STATE_SIZE):
                     k1[c] = f0[c]
                     ytmp[c] = y0[c] + 0.5 * h * f0[c]
-                clamps[i] += derivatives(ytmp, k2, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef,
-                                         mach_grid, alpha0, dalpha, beta0, dbeta, use_damping, cbuf,
-                                         env, atm_params, atm_layers)
+                clamps[i] += derivatives(ytmp, k2, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                 for c in range(STATE_SIZE):
                     ytmp[c] = y0[c] + 0.5 * h * k2[c]
-                clamps[i] += derivatives(ytmp, k3, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef,
-                                         mach_grid, alpha0, dalpha, beta0, dbeta, use_damping, cbuf,
-                                         env, atm_params, atm_layers)
+                clamps[i] += derivatives(ytmp, k3, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                 for c in range(STATE_SIZE):
                     ytmp[c] = y0[c] + h * k3[c]
-                clamps[i] += derivatives(ytmp, k4, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef,
-                                         mach_grid, alpha0, dalpha, beta0, dbeta, use_damping, cbuf,
-                                         env, atm_params, atm_layers)
+                clamps[i] += derivatives(ytmp, k4, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                 for c in range(STATE_SIZE):
                     y1[c] = y0[c] + h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
                 _normalise_quaternion(y1)
-                clamps[i] += derivatives(y1, f1, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef,
-                                         mach_grid, alpha0, dalpha, beta0, dbeta, use_damping, cbuf,
-                                         env, atm_params, atm_layers)
+                clamps[i] += derivatives(y1, f1, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
             else:
                 h = hcur[i]
                 accepted = False
@@ -608,37 +593,25 @@ def run_batch(state, members, aero, environment, integration):
                     for c in range(STATE_SIZE):
                         k1[c] = f0[c]
                         ytmp[c] = y0[c] + h * _A21 * f0[c]
-                    clamps[i] += derivatives(ytmp, k2, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(ytmp, k2, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         ytmp[c] = y0[c] + h * (_A31 * k1[c] + _A32 * k2[c])
-                    clamps[i] += derivatives(ytmp, k3, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(ytmp, k3, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         ytmp[c] = y0[c] + h * (_A41 * k1[c] + _A42 * k2[c] + _A43 * k3[c])
-                    clamps[i] += derivatives(ytmp, k4, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(ytmp, k4, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         ytmp[c] = y0[c] + h * (_A51 * k1[c] + _A52 * k2[c] + _A53 * k3[c]
                                                + _A54 * k4[c])
-                    clamps[i] += derivatives(ytmp, k5, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(ytmp, k5, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         ytmp[c] = y0[c] + h * (_A61 * k1[c] + _A62 * k2[c] + _A63 * k3[c]
                                                + _A64 * k4[c] + _A65 * k5[c])
-                    clamps[i] += derivatives(ytmp, k6, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(ytmp, k6, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         y1[c] = y0[c] + h * (_B1 * k1[c] + _B3 * k3[c] + _B4 * k4[c]
                                              + _B5 * k5[c] + _B6 * k6[c])
-                    clamps[i] += derivatives(y1, k7, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd,
-                                             coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                             use_damping, cbuf, env, atm_params, atm_layers)
+                    clamps[i] += derivatives(y1, k7, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                     for c in range(STATE_SIZE):
                         err[c] = h * (_E1 * k1[c] + _E3 * k3[c] + _E4 * k4[c]
                                       + _E5 * k5[c] + _E6 * k6[c] + _E7 * k7[c])
@@ -723,9 +696,7 @@ def run_batch(state, members, aero, environment, integration):
                 t0 = t0 + theta_end * h
                 for c in range(STATE_SIZE):
                     y0[c] = ytmp[c]
-                clamps[i] += derivatives(y0, f0, m_i, I_i, Ii_i, A_i, L_i, aero_kind, cd, coef,
-                                         mach_grid, alpha0, dalpha, beta0, dbeta, use_damping, cbuf,
-                                         env, atm_params, atm_layers)
+                clamps[i] += derivatives(y0, f0, m_i, I_i, Ii_i, A_i, L_i, aero, cbuf, environment)
                 status[i] = hit + 1
                 break
             t0 = t1

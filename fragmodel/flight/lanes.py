@@ -541,17 +541,24 @@ def _lane_count_clamps(S, IS, CL, w):
         CL[l] += IS[IS_CLAMP, l] if S[S_SPEED, l] > 0.0 else 0
 
 
-def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
-                         na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
-                         atm_layers, std_atm, gravity):
-    """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13, K) -> OUT (13, K)."""
+def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity):
+    """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13, K) -> OUT (13, K), with
+    the lanes' parameters P, scratch S, IS, CB, corner cache CC/CBASE and clamp counts CL."""
+    aero_kind = aero.kind
+    coef = aero.coef
+    mach_grid = aero.mach_grid
+    use_damping = aero.use_damping
+    env = environment.env
+    nbeta = coef.shape[2]
+    nc = coef.shape[3]
+    na1 = coef.shape[1] + 1
     if aero_kind != K.AERO_NONE:
         _lane_front(Y, S, w, env)
         if std_atm:
-            _lane_atmosphere(Y, S, w, env, atm_params, atm_layers)
+            _lane_atmosphere(Y, S, w, env, environment.atm_params, environment.atm_layers)
         if aero_kind == K.AERO_TABLE:
             _lane_angles(S, w)
-            _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc)
+            _lane_cell(S, IS, w, mach_grid, aero.alpha0, aero.dalpha, aero.beta0, aero.dbeta, na1, nbeta, nc)
             _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
             _lane_count_clamps(S, IS, CL, w)
             if not use_damping:
@@ -562,7 +569,7 @@ def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, 
             _lane_linear(S, CB, w, coef)
         if use_damping:
             _lane_damping(Y, S, P, CB, w)
-    _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity)
+    _lane_back(Y, OUT, S, P, CB, w, aero_kind, aero.cd, gravity)
 
 
 _lane_derivatives = nb.njit(**_LANE_LEAF)(_lane_derivatives_py)
@@ -690,15 +697,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     inv_inertia = members.inv_inertia
     area = members.area
     length = members.length
-    aero_kind = aero.kind
-    cd = aero.cd
     coef = aero.coef
-    mach_grid = aero.mach_grid
-    alpha0 = aero.alpha0
-    dalpha = aero.dalpha
-    beta0 = aero.beta0
-    dbeta = aero.dbeta
-    use_damping = aero.use_damping
     env = environment.env
     atm_params = environment.atm_params
     atm_layers = environment.atm_layers
@@ -716,9 +715,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     half_h = 0.5 * h
     gravity = env[K.ENV_GRAVITY] != 0.0
     std_atm = atm_params[0] != 0.0
-    nbeta = coef.shape[2]
     nc = coef.shape[3]
-    na1 = coef.shape[1] + 1
     kl = max(1, lanes)
 
     active = np.zeros(K.N_EVENTS, dtype=np.bool_)
@@ -785,9 +782,8 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 y0[c] = y[i, c]
             t0 = t[i]
             K._normalise_quaternion(y0)
-            clamps[i] += K.derivatives(y0, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i],
-                                       aero_kind, cd, coef, mach_grid, alpha0, dalpha, beta0, dbeta,
-                                       use_damping, cbuf, env, atm_params, atm_layers)
+            clamps[i] += K.derivatives(y0, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i], aero,
+                                       cbuf, environment)
             if use_hist:
                 H = _hist_add(H, hn, i, t0, y0)
                 hn += 1
@@ -835,21 +831,13 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             break
         # ------------------------------------------------------------ one RK4 step, w lanes
         _stage(Y0, F0, YT, w, half_h)
-        _lane_derivatives(YT, K2, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
-                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
-                          atm_layers, std_atm, gravity)
+        _lane_derivatives(YT, K2, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _stage(Y0, K2, YT, w, half_h)
-        _lane_derivatives(YT, K3, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
-                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
-                          atm_layers, std_atm, gravity)
+        _lane_derivatives(YT, K3, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _stage(Y0, K3, YT, w, h)
-        _lane_derivatives(YT, K4, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
-                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
-                          atm_layers, std_atm, gravity)
+        _lane_derivatives(YT, K4, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _combine(Y0, F0, K2, K3, K4, Y1, w, h)
-        _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero_kind, cd, coef, coefp, mach_grid,
-                          na1, nbeta, nc, alpha0, dalpha, beta0, dbeta, use_damping, env, atm_params,
-                          atm_layers, std_atm, gravity)
+        _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps)
         lane_steps += w
         # ------------------------------------------------------------ events, stations, per lane
@@ -927,9 +915,8 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             SL[l] += 1
             if hit >= 0:
                 T0[l] = t0 + theta_end * h
-                clamps[i] += K.derivatives(ytmp, f0, mass[i], inertia[i], inv_inertia[i], area[i],
-                                           length[i], aero_kind, cd, coef, mach_grid, alpha0, dalpha,
-                                           beta0, dbeta, use_damping, cbuf, env, atm_params, atm_layers)
+                clamps[i] += K.derivatives(ytmp, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i],
+                                           aero, cbuf, environment)
                 status[i] = hit + 1
                 for c in range(STATE_SIZE):
                     Y1[c, l] = ytmp[c]

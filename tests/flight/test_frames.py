@@ -87,12 +87,11 @@ def test_rotated_body_resampled_table_same_trajectory():
 
 def _kernel_rhs(body, aero, config, y):
     inputs = prepare(body, aero, config, 1, None)
-    m, a, e = inputs.members, inputs.aero, inputs.environment
+    m = inputs.members
     out = np.zeros(13)
-    cbuf = np.zeros(a.coef.shape[3])
-    K.derivatives(y, out, m.mass[0], m.inertia[0], m.inv_inertia[0], m.area[0], m.length[0], a.kind, a.cd,
-                  a.coef, a.mach_grid, a.alpha0, a.dalpha, a.beta0, a.dbeta, a.use_damping, cbuf, e.env,
-                  e.atm_params, e.atm_layers)
+    cbuf = np.zeros(inputs.aero.coef.shape[3])
+    K.derivatives(y, out, m.mass[0], m.inertia[0], m.inv_inertia[0], m.area[0], m.length[0], inputs.aero,
+                  cbuf, inputs.environment)
     return out
 
 
