@@ -1,4 +1,5 @@
-"""Migration 0004 (stored ensemble specs -> the v2 tree, input hashes recomputed) on real PostgreSQL.
+"""Migration 0004 (stored ensemble specs -> the v2 tree, input hashes recomputed) on real PostgreSQL
+(and on the embedded server's SQLite).
 
 The v1 rows are the ones the pre-issue-11 service stored (``data/spec_v1_rows.json``, made by
 ``data/make_spec_v1_rows.py`` at 091282e): they are rebuilt in a database at revision 0003, with
@@ -64,9 +65,10 @@ def _v2_body(row: dict, fragment_id: int, table_id: int | None) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def migrated(pg_server):
-    """A database at revision 0003 holding the fixture's v1 rows; yields a helper namespace."""
+@pytest.fixture(scope="module", params=["postgresql", "sqlite"])
+def migrated(request, tmp_path_factory):
+    """A database at revision 0003 holding the fixture's v1 rows (PostgreSQL, and the embedded
+    server's SQLite), upgraded to head; yields a helper namespace."""
     from services.api.app import create_app
     from services.catalog.auth.service import create_key
     from services.catalog.db import dispose_engines, session_scope
@@ -74,9 +76,13 @@ def migrated(pg_server):
     from services.catalog.jobs.models import Job
     from services.catalog.settings import Settings
 
-    host, port = pg_server
-    name = create_database(host, port)
-    url = f"postgresql+psycopg://postgres@{host}:{port}/{name}"
+    if request.param == "postgresql":
+        host, port = request.getfixturevalue("pg_server")
+        name = create_database(host, port)
+        url = f"postgresql+psycopg://postgres@{host}:{port}/{name}"
+    else:
+        name = None
+        url = f"sqlite:///{tmp_path_factory.mktemp('spec-v2') / 'catalogue.sqlite3'}"
     cfg = alembic_config(url)
     app = None
     try:
@@ -147,7 +153,8 @@ def migrated(pg_server):
         if app is not None:
             app.state.runner.shutdown(wait=True)
         dispose_engines()
-        drop_database(host, port, name)
+        if name is not None:
+            drop_database(host, port, name)
 
 
 def _hash(spec, fragment_hash, aero_hash):
