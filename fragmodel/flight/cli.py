@@ -59,7 +59,7 @@ def _fly_command(args) -> int:
     import warnings
 
     from fragmodel.aero.table import MachClampWarning
-    from fragmodel.flight.api import HISTORY_COLUMNS, Body, fly
+    from fragmodel.flight import HISTORY_COLUMNS, Body, fly
     from fragmodel.flight.toml import load_fly_config
 
     progress, bar = _progress("coefficient table")

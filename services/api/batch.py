@@ -190,7 +190,7 @@ def load_template(path: str | Path | None) -> Template:
 def parse_template(doc: dict, source: str = "<template>") -> Template:
     from fragmodel.ensemble.spec import EnsembleSpec
     from fragmodel.ensemble.study import parse_study
-    from fragmodel.flight.api import FlightConfig, NoAero
+    from fragmodel.flight import FlightConfig, NoAero
 
     if "fragment" in doc:
         raise ValueError(
