@@ -40,10 +40,10 @@ def _refused(client, body, field: str, needle: str = "") -> dict:
     return err
 
 
-@pytest.mark.parametrize("n", [True, "10", 2.5])
+@pytest.mark.parametrize("n", [True, "10", 2.0])
 def test_n_must_be_a_json_integer(client, fragment, n):
-    """``"n": true`` ran one member and ``"n": "10"`` ten: both are refused (a whole float such as
-    2.0 is the integer 2, the rule of the ensemble tree's codec everywhere: TOML, API, stored spec)."""
+    """``"n": true`` ran one member and ``"n": "10"`` ten: both are refused (and 2.0: the codec's
+    n and seed take only integers)."""
     _refused(client, _body(fragment, n=n), "n", f"got {n!r}")
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, create_model, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -69,6 +69,10 @@ class _EnsembleCreateBase(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
+    fragment_id: StrictId = Field(..., description="the fragment")
+    aero_database_id: StrictId | None = Field(
+        None, description="a ready coefficient table of the fragment (or an analytic aero, not both)"
+    )
     _v1_body: bool = PrivateAttr(default=False)
 
     @model_validator(mode="wrap")
@@ -103,12 +107,10 @@ class _EnsembleCreateBase(BaseModel):
         return self.model_dump(mode="json", exclude_unset=True, exclude=set(_IDS))
 
 
-_BODY_FIELDS = {k: v for k, v in TREE_FIELDS.items() if k not in ("version", "aero")}
-#: A Monte Carlo ensemble of one fragment (the ``POST /ensembles`` body).
-EnsembleCreate = create_model(
-    "EnsembleCreate",
-    __base__=_EnsembleCreateBase,
-    __doc__="""A Monte Carlo ensemble of one fragment: ``fragment_id``, ``aero_database_id`` (a ready
+_BODY_FIELDS: dict[str, Any] = {k: v for k, v in TREE_FIELDS.items() if k not in ("version", "aero")}
+#: A Monte Carlo ensemble of one fragment (the ``POST /ensembles`` body): the base's ids and
+#: behaviour plus the tree's fields, generated from ``fragmodel.schema`` (type checkers see the base).
+_DOC = """A Monte Carlo ensemble of one fragment: ``fragment_id``, ``aero_database_id`` (a ready
 coefficient table of the fragment) and the ensemble tree of ``fragmodel.schema`` (the names of a
 study TOML's ``[ensemble]`` and of the stored ``spec``, units in the names): ``n``, ``seed``,
 ``label``, the sampling of the initial conditions (``attitude``, ``angular_speed_deg_s``,
@@ -116,23 +118,26 @@ study TOML's ``[ensemble]`` and of the stored ``spec``, units in the names): ``n
 ``integrator``, ``output`` and ``aero`` (an analytic model; with ``aero_database_id`` omitted or
 ``{"kind": "table", "rate_damping": true}``). Deprecated but accepted: the v1 body (``stop``,
 ``sampling``, ``options``, ``aero``), translated by ``fragmodel.schema.upgrade`` (the response then
-carries ``Deprecation: true``).""",
-    fragment_id=(StrictId, Field(..., description="the fragment")),
-    aero_database_id=(
-        StrictId | None,
-        Field(None, description="a ready coefficient table of the fragment (or an analytic aero, not both)"),
-    ),
-    **_BODY_FIELDS,
-    aero=(
-        AeroModel | None,
-        Field(
-            None,
-            description="aerodynamic model: {'kind': 'constant_drag', 'cd': 1.2, 'reference_area_m2': 3e-4}, "
-            "{'kind': 'none'}, or with aero_database_id {'kind': 'table', 'rate_damping': true} (omitted "
-            "with aero_database_id: the table without rate damping)",
+carries ``Deprecation: true``)."""
+
+if TYPE_CHECKING:
+    EnsembleCreate = _EnsembleCreateBase
+else:
+    EnsembleCreate = create_model(
+        "EnsembleCreate",
+        __base__=_EnsembleCreateBase,
+        __doc__=_DOC,
+        **_BODY_FIELDS,
+        aero=(
+            AeroModel | None,
+            Field(
+                None,
+                description="aerodynamic model: {'kind': 'constant_drag', 'cd': 1.2, 'reference_area_m2': "
+                "3e-4}, {'kind': 'none'}, or with aero_database_id {'kind': 'table', 'rate_damping': true} "
+                "(omitted with aero_database_id: the table without rate damping)",
+            ),
         ),
-    ),
-)
+    )
 
 
 class EnsembleExtend(BaseModel):

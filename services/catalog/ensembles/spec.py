@@ -10,6 +10,9 @@ from __future__ import annotations
 import numpy as np
 from sqlalchemy.orm import Session
 
+from fragmodel import schema
+from fragmodel.aero import table_for_fragment
+from fragmodel.ensemble.spec import EnsembleSpec
 from services.catalog.aero import service as aero
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
@@ -19,7 +22,7 @@ from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment
 
 
-def build_spec(*, science_fragment, table, tree: dict):
+def build_spec(*, science_fragment, table, tree: dict) -> EnsembleSpec:
     """A validated ``fragmodel.ensemble.EnsembleSpec`` from an ensemble tree (the body of
     ``POST /ensembles`` without ``fragment_id`` / ``aero_database_id``).
 
@@ -29,8 +32,6 @@ def build_spec(*, science_fragment, table, tree: dict):
     :class:`~services.catalog.errors.Invalid` (HTTP 422) whose ``field`` is the path of the
     offending field in the body (``stop.speed_m_s``, ``initial.velocity_m_s[2]``).
     """
-    from fragmodel import schema
-
     try:
         canonical = schema.decode_ensemble(tree, where="")
         spec = schema.ensemble_spec(canonical, science_fragment, table)
@@ -45,8 +46,6 @@ def build_spec(*, science_fragment, table, tree: dict):
 def stored_tree(ensemble: Ensemble) -> dict:
     """The stored spec of ``ensemble`` as a v2 ensemble tree (``fragmodel.schema.upgrade``: a
     row not yet migrated still reads as v2), with ``n`` the members requested so far."""
-    from fragmodel import schema
-
     return {**schema.upgrade(dict(ensemble.spec)), "n": int(ensemble.n_requested)}
 
 
@@ -94,18 +93,15 @@ def check_flight(spec) -> None:
 
 def _science(
     *, session: Session, blobs: BlobStore, ensemble: Ensemble, n: int | None = None, mesh: bool = True
-):
+) -> EnsembleSpec:
     """The ``EnsembleSpec`` of a stored ensemble. ``mesh=False`` builds the fragment from its
     stored mass properties (the same floats the mesh gave) without reading and re-validating the
     mesh: what a batch needs to fly (re-validating cost ~0.3 s a job on the example fragment)."""
-    from fragmodel.aero import table_for_fragment
-    from fragmodel.ensemble.spec import EnsembleSpec
-
-    fragment = session.get(Fragment, ensemble.fragment_id)
+    fragment = session.get_one(Fragment, ensemble.fragment_id)
     science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=mesh)
     table = None
     if ensemble.aero_database_id is not None:
-        table = aero.load_table(blobs=blobs, row=session.get(AeroDatabase, ensemble.aero_database_id))
+        table = aero.load_table(blobs=blobs, row=session.get_one(AeroDatabase, ensemble.aero_database_id))
         # moments about this fragment's centre of mass, as `fragmodel fly` flies a table (a no-op
         # for computed tables and for imports stored since issue 9, which are moved at import)
         table = table_for_fragment(table, science, warn=False)
