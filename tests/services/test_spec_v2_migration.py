@@ -269,3 +269,29 @@ def test_downgrade_restores_v1_and_upgrade_again(migrated):
     assert digest == _hash(spec, migrated.fragment["input_hash"], None)
     command.upgrade(migrated.cfg, "head")
     assert migrated.rows() == v2_rows, "up-down-up gives back the same v2 rows"
+
+
+def _migration_module():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "migrations" / "versions" / "2026_12_20_spec_v2.py"
+    spec = importlib.util.spec_from_file_location("spec_v2_migration", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_to_v1_inverts_the_upgrade_and_a_sparse_v1_spec_comes_back_with_defaults():
+    m = _migration_module()
+    for row in DATA["rows"]:
+        assert m.to_v1(m.to_v2(row["spec"])) == row["spec"], row["case"]
+    sparse = copy.deepcopy(DATA["rows"][1]["spec"])  # as stored before label and control existed
+    del sparse["label"]
+    del sparse["config"]["integrator"]["control"]
+    back = m.to_v1(m.to_v2(sparse))
+    assert back != sparse and back["label"] == "ensemble"
+    full = DATA["rows"][1]["spec"]
+    assert back["config"]["integrator"]["control"] == full["config"]["integrator"]["control"]
+    del back["label"]
+    del back["config"]["integrator"]["control"]
+    assert back == sparse, "nothing else changes"
