@@ -192,3 +192,15 @@ def test_openapi_documents_the_tree_with_units_defaults_and_ranges(anon):
     assert "angular_velocity_body_rad_s" in initial["properties"]
     assert "omega_body_rad_s" not in initial["properties"]
     assert initial["properties"]["velocity_m_s"].get("default") == [2500.0, 0.0, 0.0]
+
+
+def test_a_v1_body_is_logged_once_per_process(client, fragment, caplog, monkeypatch):
+    from services.api.ensembles import routes
+
+    monkeypatch.setattr(routes, "_v1_logged", False)
+    with caplog.at_level("WARNING", logger="fragcat.api"):
+        for _ in range(2):
+            r = client.post("/ensembles", json=_v1(fragment))
+            assert r.status_code in (200, 202) and r.headers.get("deprecation") == "true", r.text
+    said = [rec for rec in caplog.records if "v1 body" in rec.getMessage()]
+    assert len(said) == 1, [rec.getMessage() for rec in caplog.records]
