@@ -8,7 +8,6 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, BackgroundTasks, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from fragmodel.aero import COEFFICIENT_NAMES
 from services.api.aero.schemas import (
     AeroDatabaseCreate,
     AeroDatabasePublic,
@@ -242,6 +241,8 @@ def get_coefficients(
     _read: ReadAccess,
     format: Annotated[Literal["json", "csv"], Query(description="json or csv")] = "json",
 ):
+    from fragmodel.aero import COEFFICIENT_NAMES
+
     row = service.get_database(session=session, fragment_id=fragment_id, aero_database_id=aero_database_id)
     table = service.load_table(blobs=blobs, row=row)
     if format == "csv":

@@ -27,18 +27,12 @@ programs, and ``/version`` does not list it.
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 
 import numpy as np
 from sqlalchemy import select
 
-from fragmodel.aero.build import TablePlan, plan_table, providers
-from fragmodel.aero.openfoam import missing_programs as _missing_programs
-from fragmodel.aero.openfoam.provider import register as _register_openfoam
-from fragmodel.aero.symmetry import PLANE_NORMAL_AXIS
-from fragmodel.frames import alpha_beta_from_direction, fibonacci_directions, flight_direction
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
@@ -58,16 +52,20 @@ MAX_ORIENTATIONS = 5000
 
 
 def missing_programs() -> list[str]:
-    return _missing_programs()
+    from fragmodel.aero.openfoam import missing_programs as missing
+
+    return missing()
 
 
 def register_if_available() -> bool:
     """Register the provider when OpenFOAM and gmsh are installed; True if available."""
     if missing_programs():
         return False
+    from fragmodel.aero.build import providers
+    from fragmodel.aero.openfoam.provider import register
 
     if METHOD not in providers():
-        _register_openfoam()
+        register()
     return True
 
 
@@ -75,6 +73,7 @@ def choose_directions(plan, spec) -> list[int]:
     """Indices into ``plan.directions()`` of the orientations to run: all (``spec`` None), K
     spread over the sphere (``spec`` an int), or the nodes nearest given ``[alpha, beta]`` pairs
     (degrees). Mirror images are folded by the plan's symmetry (its compute nodes)."""
+    from fragmodel.frames import flight_direction
 
     d = plan.directions()
     if spec is None:
@@ -88,6 +87,7 @@ def choose_directions(plan, spec) -> list[int]:
             raise Invalid(
                 f"options.directions={spec}: must be 1..{len(d)} (the grid's computed nodes)", field="options"
             )
+        from fragmodel.frames import fibonacci_directions
 
         targets = fibonacci_directions(spec)
     else:
@@ -102,6 +102,9 @@ def choose_directions(plan, spec) -> list[int]:
         if np.any(np.abs(ab[:, 1]) > 90):
             raise Invalid("options.directions: beta_deg must be within [-90, 90]", field="options")
         targets = flight_direction(np.deg2rad(ab[:, 0]), np.deg2rad(ab[:, 1]))
+    import itertools
+
+    from fragmodel.aero.symmetry import PLANE_NORMAL_AXIS
 
     # every mirror image of a target is as good as the target (the plan computes one per orbit)
     flips = []
@@ -132,6 +135,7 @@ def create_cfd(
     reference_length_m: float | None,
 ) -> tuple[AeroDatabase, bool, list[int]]:
     """Plan a flow-solver table and queue its mesh job (which fans out the orientations)."""
+    from fragmodel.aero.build import plan_table
 
     missing = missing_programs()
     if missing:
@@ -212,6 +216,8 @@ def orientation_jobs(db: AeroDatabase) -> list[dict]:
 
 def orientations(*, session, blobs: BlobStore, db: AeroDatabase) -> list[dict]:
     """Every orientation of a flow-solver database: inputs, state, outcome (``GET .../orientations``)."""
+    from fragmodel.aero.build import TablePlan
+    from fragmodel.frames import alpha_beta_from_direction
 
     plan = TablePlan.from_dict(db.parameters["plan"])
     d = plan.directions()

@@ -9,37 +9,12 @@ the count enqueues the assemble job (fan-in through the database counter).
 from __future__ import annotations
 
 import functools
-import json
-import math
-import tempfile
-from dataclasses import replace
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from fragmodel.aero.build import (
-    TablePlan,
-    assemble_table,
-    build_table,
-    compute_chunk,
-    get_provider,
-    resolve_body,
-)
-from fragmodel.aero.correction import PROVENANCE_CODES, corrected_table, mirror_data, newtonian_parts
-from fragmodel.aero.openfoam import (
-    CFDFailure,
-    mesh_fragment,
-    mesh_info,
-    missing_programs,
-    run_orientation_with_retry,
-)
-from fragmodel.aero.openfoam.provider import OpenFOAMOptions
-from fragmodel.aero.table import CoefficientTable
-from fragmodel.frames import alpha_beta_from_direction
-from fragmodel.geometry import Fragment as ScienceFragment
-from services.catalog.aero import cfd
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.aero.service import _store_table
 from services.catalog.db import utcnow
@@ -50,12 +25,17 @@ from services.catalog.jobs import service as jobs
 from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
 
+if TYPE_CHECKING:  # fragmodel is imported inside the handlers: a worker that runs only batches skips it
+    from fragmodel.aero.table import CoefficientTable
+
 
 @functools.lru_cache(maxsize=4)
 def _prepared_body(
     fragment_input_hash: str, plan_method: str, mesh_bytes: bytes, filename: str, unit: str, density: float
 ):
     """The provider's prepared body of a fragment (cached per process: chunks reuse it)."""
+    from fragmodel.aero.build import get_provider
+    from fragmodel.geometry import Fragment as ScienceFragment
 
     loaded = fragments.load_mesh_bytes(mesh_bytes, filename, unit)
     science = ScienceFragment.from_mesh(loaded.mesh, density, name="fragment")
@@ -75,6 +55,8 @@ def _enqueue_assemble(session, db: AeroDatabase) -> list[int]:
 
 
 def run_chunk(ctx: JobContext) -> list[int]:
+    from fragmodel.aero.build import TablePlan, compute_chunk
+
     with ctx.sessions() as session:
         db = session.get(AeroDatabase, ctx.aero_database_id)
         if db is None:
@@ -126,6 +108,8 @@ def run_chunk(ctx: JobContext) -> list[int]:
 
 
 def run_assemble(ctx: JobContext) -> list[int]:
+    from fragmodel.aero.build import TablePlan, assemble_table
+
     with ctx.sessions() as session:
         db = session.get(AeroDatabase, ctx.aero_database_id)
         if db is None:
@@ -195,6 +179,8 @@ def _science_of(ctx: JobContext):
 
 
 def _require_openfoam() -> None:
+    from fragmodel.aero.openfoam import missing_programs
+
     missing = missing_programs()
     if missing:  # permanent on this worker: say which programs, not a traceback
         raise RuntimeError(f"this worker cannot run method 'openfoam': {', '.join(missing)} not installed")
@@ -202,6 +188,13 @@ def _require_openfoam() -> None:
 
 def run_cfd_mesh(ctx: JobContext) -> list[int]:
     """Mesh the fragment once, store the polyMesh archive, enqueue one job per orientation."""
+    import tempfile
+    from pathlib import Path
+
+    from fragmodel.aero.build import TablePlan, resolve_body
+    from fragmodel.aero.openfoam import mesh_fragment, mesh_info
+    from fragmodel.aero.openfoam.provider import OpenFOAMOptions
+    from services.catalog.aero import cfd
 
     _require_openfoam()
     db, science = _science_of(ctx)
@@ -238,6 +231,16 @@ def run_cfd_mesh(ctx: JobContext) -> list[int]:
 
 def run_cfd_orientation(ctx: JobContext) -> list[int]:
     """One flow-solver run (with its one safer retry); a failure is recorded, not fatal."""
+    import json
+    import math
+    import tempfile
+    from pathlib import Path
+
+    from fragmodel.aero.build import TablePlan
+    from fragmodel.aero.openfoam import CFDFailure, run_orientation_with_retry
+    from fragmodel.aero.openfoam.provider import OpenFOAMOptions
+    from fragmodel.frames import alpha_beta_from_direction
+    from services.catalog.aero import cfd
 
     _require_openfoam()
     with ctx.sessions() as session:
@@ -314,6 +317,10 @@ MIN_CFD_FOR_FIT = 4
 def _cfd_at_nodes(table: CoefficientTable, cfd_by_mach: dict, planes) -> CoefficientTable:
     """Too few CFD directions to fit a correction: the CFD values at their nodes (and mirror
     images), the uncorrected surrogate elsewhere; provenance codes as the corrected table's."""
+    import math
+    from dataclasses import replace
+
+    from fragmodel.aero.correction import PROVENANCE_CODES, mirror_data
 
     coefs = table.coefficients.copy()
     prov = np.asarray(table.flags.get("provenance", np.full(coefs.shape[:3], 2)), dtype=int).copy()
@@ -339,6 +346,10 @@ def _cfd_at_nodes(table: CoefficientTable, cfd_by_mach: dict, planes) -> Coeffic
 def run_assemble_cfd(ctx: JobContext) -> list[int]:
     """The whole table from the orientations: exact CFD where every node ran, else CFD at its
     directions and the CFD-corrected surrogate elsewhere (provenance per node)."""
+    import json
+
+    from fragmodel.aero.build import TablePlan, assemble_table, build_table, resolve_body
+    from fragmodel.aero.correction import corrected_table, newtonian_parts
 
     db, science = _science_of(ctx)
     plan = TablePlan.from_dict(db.parameters["plan"])
@@ -384,6 +395,7 @@ def run_assemble_cfd(ctx: JobContext) -> list[int]:
             base[im] = newtonian_parts(
                 body, grid, max(float(m), 1.2), plan.reference_area_m2, plan.reference_length_m
             )[1].reshape(base[im].shape)
+        from dataclasses import replace
 
         base_table = replace(surrogate, coefficients=base)
         cfd_by_mach, too_few = {}, {}

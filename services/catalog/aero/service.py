@@ -17,13 +17,11 @@ from __future__ import annotations
 
 import functools
 import hashlib
+from typing import TYPE_CHECKING
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.aero import CoefficientTable, providers, table_for_fragment
-from fragmodel.aero.build import plan_table
-from fragmodel.aero.table import direction_grid
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed, utcnow
@@ -33,11 +31,21 @@ from services.catalog.fragments.models import Fragment
 from services.catalog.hashing import input_hash
 from services.catalog.jobs import service as jobs
 
+# fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
+# use it, not here: this module is loaded when every API and worker process starts, and module-level
+# science imports measured +3.6 s to `fragcat serve` answering /health (10.3 s instead of 6.7 s) and
+# an embedded restart resuming its batches after 18-21 s instead of < 15 s
+# (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
+if TYPE_CHECKING:  # annotations only
+    from fragmodel.aero import CoefficientTable
+
 TABLE_MEDIA_TYPE = "application/x-fragmodel-coefficient-table+npz"
 
 
 def available_methods() -> list[str]:
     """Methods this server can compute: the surrogate, and ``openfoam`` where it is installed."""
+
+    from fragmodel.aero import providers
     from services.catalog.aero.cfd import register_if_available
 
     register_if_available()
@@ -67,6 +75,10 @@ def create_computed(
     is checked before planning, since a 0.01-degree grid (648 million directions) would exhaust
     the server's memory in the request.
     """
+
+    from fragmodel.aero.build import plan_table
+    from fragmodel.aero.table import direction_grid
+
     if method == "openfoam":  # one flow-solver job per orientation (services/catalog/aero/cfd.py)
         return _create_cfd_checked(**locals())
     if method not in available_methods():
@@ -209,6 +221,9 @@ def import_csv(
     (``fragmodel.aero.table_for_fragment``: a file's ``moment_center_m``, or the mesh origin when
     the file gives none, is moved there), as ``fragmodel fly`` flies the same file.
     """
+
+    from fragmodel.aero import CoefficientTable, table_for_fragment
+
     if not data:
         raise Invalid(f"{filename}: empty file", field="file")
     try:  # read from the uploaded bytes; messages name the uploaded file
@@ -368,6 +383,8 @@ def load_table(*, blobs: BlobStore, row: AeroDatabase) -> CoefficientTable:
 
 @functools.lru_cache(maxsize=16)
 def _cached_table(sha: str, data: bytes) -> CoefficientTable:
+    from fragmodel.aero import CoefficientTable
+
     return CoefficientTable.from_npz_bytes(data)
 
 

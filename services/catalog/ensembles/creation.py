@@ -11,7 +11,6 @@ from __future__ import annotations
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.aero import table_for_fragment
 from services.catalog.aero import service as aero
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
@@ -66,6 +65,9 @@ def create_ensemble(
     ids; the codec fills in the defaults). With ``aero_database_id`` its ``aero`` is omitted or
     ``{"kind": "table", "rate_damping": ...}``; without, an analytic model.
     """
+
+    from fragmodel.aero import table_for_fragment
+
     tree = dict(tree)
     n = tree.get("n")
     _check_n(n, max_members, "n")

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import time
 from datetime import datetime
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from fragmodel.ensemble.run import run_members
-from fragmodel.ensemble.spec import EnsembleSpec
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.db import insert_or_skip, utcnow
 from services.catalog.ensembles.members import INSERT_ROWS, _member_rows
@@ -25,6 +24,14 @@ from services.catalog.ensembles.spec import _science
 from services.catalog.ensembles.summaries import SUMMARY_REFRESH_S, refresh_summary
 from services.catalog.jobs.context import JobContext
 from services.catalog.jobs.models import Job
+
+# fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
+# use it, not here: this module is loaded when every API and worker process starts, and module-level
+# science imports measured +3.6 s to `fragcat serve` answering /health (10.3 s instead of 6.7 s) and
+# an embedded restart resuming its batches after 18-21 s instead of < 15 s
+# (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
+if TYPE_CHECKING:  # annotations only
+    from fragmodel.ensemble.spec import EnsembleSpec
 
 #: (ensemble input hash, members requested, aero table blob) -> EnsembleSpec, per process
 _SPECS: dict[tuple, EnsembleSpec] = {}
@@ -48,6 +55,9 @@ def _spec(session: Session, ctx: JobContext, ensemble: Ensemble) -> EnsembleSpec
 
 
 def run_batch(ctx: JobContext) -> list[int]:
+
+    from fragmodel.ensemble.run import run_members
+
     p = ctx.payload
     with ctx.sessions() as session:
         ensemble = session.get(Ensemble, ctx.ensemble)

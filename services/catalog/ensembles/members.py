@@ -8,16 +8,24 @@ A batch inserts its members with ``ON CONFLICT (ensemble_id, member_index) DO NO
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
 from fragmodel.jsonsafe import to_jsonable
 from services.catalog.blobs.store import BlobStore
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.errors import Invalid, NotFound
+
+# fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
+# use it, not here: this module is loaded when every API and worker process starts, and module-level
+# science imports measured +3.6 s to `fragcat serve` answering /health (10.3 s instead of 6.7 s) and
+# an embedded restart resuming its batches after 18-21 s instead of < 15 s
+# (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
+if TYPE_CHECKING:  # annotations only
+    from fragmodel.ensemble.results import MemberResults
 
 INSERT_ROWS = 500  # members per INSERT statement (~25 parameters each)
 MEMBER_FILTERS = ("stop_reason", "tumbling")
@@ -139,6 +147,9 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
     every column ``fragmodel study`` writes; a library column this catalogue does not store is a
     RuntimeError here, not a silently shorter file.
     """
+
+    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
+
     n = len(rows)
     k = len(stations_of(ensemble))
 

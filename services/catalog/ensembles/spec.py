@@ -7,12 +7,12 @@ cannot give a useful answer), ``stored_tree`` (a stored spec as the v2 tree) and
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from sqlalchemy.orm import Session
 
 from fragmodel import schema
-from fragmodel.aero import table_for_fragment
-from fragmodel.ensemble.spec import EnsembleSpec
 from services.catalog.aero import service as aero
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
@@ -20,6 +20,10 @@ from services.catalog.ensembles.models import Ensemble
 from services.catalog.errors import Invalid
 from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment
+
+if TYPE_CHECKING:  # annotations only; fragmodel.aero/ensemble load numba and scipy (~3 s at every
+    # API and worker start: tests/services/test_runner_scale.py), so _science imports them itself
+    from fragmodel.ensemble.spec import EnsembleSpec
 
 
 def build_spec(*, science_fragment, table, tree: dict) -> EnsembleSpec:
@@ -97,6 +101,10 @@ def _science(
     """The ``EnsembleSpec`` of a stored ensemble. ``mesh=False`` builds the fragment from its
     stored mass properties (the same floats the mesh gave) without reading and re-validating the
     mesh: what a batch needs to fly (re-validating cost ~0.3 s a job on the example fragment)."""
+
+    from fragmodel.aero import table_for_fragment
+    from fragmodel.ensemble.spec import EnsembleSpec
+
     fragment = session.get_one(Fragment, ensemble.fragment_id)
     science = fragments.science_fragment(fragment=fragment, blobs=blobs, mesh=mesh)
     table = None

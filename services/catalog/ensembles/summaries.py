@@ -8,20 +8,26 @@ ensemble row's lock, so concurrent batches serialise their summaries and none is
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import and_, func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.ensemble.results import MemberResults
-from fragmodel.ensemble.stats import quantile_block
-from fragmodel.ensemble.summary import SummaryOptions, summarize
 from fragmodel.jsonsafe import to_jsonable
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.db import utcnow
 from services.catalog.ensembles.members import stations_of
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.fragments.models import Fragment
+
+# fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
+# use it, not here: this module is loaded when every API and worker process starts, and module-level
+# science imports measured +3.6 s to `fragcat serve` answering /health (10.3 s instead of 6.7 s) and
+# an embedded restart resuming its batches after 18-21 s instead of < 15 s
+# (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
+if TYPE_CHECKING:  # annotations only
+    from fragmodel.ensemble.results import MemberResults
 
 SUMMARY_REFRESH_S = 5.0  # refresh the statistics at most this often while batches land (and at the end)
 
@@ -172,6 +178,9 @@ _SUMMARY_SELECT = (
 def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | None:
     """The stored members' columns that :func:`fragmodel.ensemble.summary.summarize` and
     :func:`warnings_of` read, as a ``MemberResults`` (None when there is no member yet)."""
+
+    from fragmodel.ensemble.results import MemberResults
+
     rows = session.execute(
         select(*_SUMMARY_SELECT)
         .where(TrajectoryMember.ensemble_id == ensemble.id)
@@ -207,6 +216,10 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
     :func:`fragmodel.ensemble.summary.summarize` (the study's summary, one set of keys), plus the
     catalogue's own ``refreshed_at``, ``warnings`` (:func:`warnings_of`) and, when no member has
     a tumbling class, ``tumbling.reason``; then the ensemble's query columns from it."""
+
+    from fragmodel.ensemble.stats import quantile_block
+    from fragmodel.ensemble.summary import SummaryOptions, summarize
+
     members = _stored_members(session, ensemble)
     if members is None:
         return

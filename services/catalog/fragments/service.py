@@ -11,21 +11,26 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import asc, desc, func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.geometry import Fragment as ScienceFragment
-from fragmodel.geometry import LoadedMesh, MeshError, load_mesh, mass_properties
-from fragmodel.geometry.mass import min_volume_bounding_box
-from fragmodel.geometry.mesh import SUPPORTED_EXTENSIONS
-from fragmodel.geometry.units import LENGTH_UNITS
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
 from services.catalog.errors import Conflict, Invalid, NotFound
 from services.catalog.fragments.models import Fragment, FragmentTag
 from services.catalog.hashing import input_hash
+
+# fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
+# use it, not here: this module is loaded when every API and worker process starts, and module-level
+# science imports measured +3.6 s to `fragcat serve` answering /health (10.3 s instead of 6.7 s) and
+# an embedded restart resuming its batches after 18-21 s instead of < 15 s
+# (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
+if TYPE_CHECKING:  # annotations only
+    from fragmodel.geometry import Fragment as ScienceFragment
+    from fragmodel.geometry import LoadedMesh
 
 MESH_MEDIA_TYPES = {"stl": "model/stl", "obj": "model/obj", "ply": "application/ply"}
 SORTABLE = ("id", "name", "mass_kg", "characteristic_length_m", "created_at", "density_kg_m3")
@@ -83,6 +88,9 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str) -> LoadedMesh:
     Returns the ``LoadedMesh``; a refused mesh raises :class:`Invalid` with the geometry package's
     message, naming the uploaded file (not the temporary path).
     """
+
+    from fragmodel.geometry import MeshError, load_mesh
+
     safe = _safe_filename(filename)
     # The one temporary file left in the service: fragmodel.geometry.load_mesh reads a path and
     # takes the format (STL, OBJ, PLY) from its extension; the upload goes through a file until
@@ -98,6 +106,9 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str) -> LoadedMesh:
 
 def _aspect_ratios(mesh) -> tuple[float | None, float | None]:
     """Length/width and length/thickness of the minimum-volume box (fragmodel.geometry)."""
+
+    from fragmodel.geometry.mass import min_volume_bounding_box
+
     ext = np.asarray(min_volume_bounding_box(np.asarray(mesh.vertices))[0], dtype=float)
     if ext.shape != (3,) or not np.all(ext > 0):
         return None, None
@@ -153,6 +164,11 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
 
     The same bytes, length unit and density return the existing fragment (``created`` False).
     """
+
+    from fragmodel.geometry import mass_properties
+    from fragmodel.geometry.mesh import SUPPORTED_EXTENSIONS
+    from fragmodel.geometry.units import LENGTH_UNITS
+
     _check_density(upload.density_kg_m3, required=True)
     if not upload.data:
         raise Invalid(f"{upload.filename or 'mesh'}: empty file", field="mesh")
@@ -210,6 +226,9 @@ def create_from_mass_properties(
     *, session: Session, fragment_in: MassPropertiesInput
 ) -> tuple[Fragment, bool]:
     """Create a fragment from given mass properties; ``(fragment, created)``."""
+
+    from fragmodel.geometry import Fragment as ScienceFragment
+
     _check_density(fragment_in.density_kg_m3, required=False)
     tags = _check_tags(fragment_in.tags)
     try:
@@ -371,6 +390,9 @@ def science_fragment(*, fragment: Fragment, blobs: BlobStore | None, mesh: bool 
     ``mesh=False`` gives the stored mass properties only (no blob read, no mesh validation): enough
     for what does not need the surface, e.g. the canonical form of an ensemble spec.
     """
+
+    from fragmodel.geometry import Fragment as ScienceFragment
+
     if fragment.source == "mesh" and mesh:
         sha, unit, density = fragment.mesh_sha256, fragment.mesh_length_unit, fragment.density_kg_m3
         if blobs is None or sha is None or unit is None or density is None:
