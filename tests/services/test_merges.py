@@ -271,3 +271,18 @@ def test_a_racing_identical_fragment_gets_the_first_row_and_its_tags_once(databa
         assert n_tags == 2, "the tags of the first row, once"
     with session_scope(database_url) as s:
         s.delete(s.get(type(again), first_id))
+
+
+def test_blob_put_is_idempotent_through_insert_or_skip(database_url, tmp_path):
+    """``BlobStore.put`` (the third user of the one insert): the same bytes twice, one row."""
+    from services.catalog.blobs.models import Blob
+    from services.catalog.blobs.store import BlobStore, LocalBlobBackend
+    from services.catalog.db import session_scope
+
+    store = BlobStore(LocalBlobBackend(tmp_path))
+    with session_scope(database_url) as s:
+        a = store.put(session=s, data=b"issue 11 merge", media_type="text/plain")
+        b = store.put(session=s, data=b"issue 11 merge", media_type="text/plain")
+        assert a == b
+        assert s.scalar(select(func.count()).select_from(Blob).where(Blob.sha256 == a)) == 1
+        s.rollback()

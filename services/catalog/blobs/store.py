@@ -20,11 +20,10 @@ from typing import Protocol
 
 import numpy as np
 from sqlalchemy import select
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.orm import Session
 
 from services.catalog.blobs.models import Blob
+from services.catalog.db import insert_or_skip
 
 NPZ_MEDIA_TYPE = "application/x-npz"
 
@@ -179,9 +178,7 @@ class BlobStore:
         sha = hashlib.sha256(data).hexdigest()
         self.backend.put(sha, data)
         values = {"sha256": sha, "size_bytes": len(data), "media_type": media_type}
-        dialect = session.get_bind().dialect.name
-        insert = pg_insert if dialect == "postgresql" else sqlite_insert
-        session.execute(insert(Blob).values(**values).on_conflict_do_nothing(index_elements=["sha256"]))
+        session.execute(insert_or_skip(session, Blob, index_elements=["sha256"]).values(**values))
         return sha
 
     def get(self, sha256: str) -> bytes:
