@@ -434,12 +434,19 @@ def _rule_quaternion(values, given):
     return None
 
 
+#: Most drift stations drift_station_every_m / drift_station_to_m may give (the report uses 5).
+MAX_STATIONS = 10_000
+
+
 def _rule_stations_to(values, given):
     every, to = values.get("drift_station_every_m"), values.get("drift_station_to_m")
     if every is not None and to is None:
         return "drift_station_to_m", "missing (needed with drift_station_every_m)"
     if to is not None and every is None:
         return "drift_station_to_m", "needs drift_station_every_m"
+    if every is not None and to / every > MAX_STATIONS:
+        return "drift_station_to_m", (f"gives {to / every:.3g} stations of {every:g} m; at most "
+                                      f"{MAX_STATIONS} (raise drift_station_every_m)")
     return None
 
 

@@ -244,6 +244,8 @@ def test_v1_partial_atol_merges_over_the_default_table():
      "-5000, 86000"),
     ({"output": {"drift_stations_m": [20, 10]}}, "output.drift_stations_m", "strictly increasing"),
     ({"output": {"drift_station_every_m": 20}}, "output.drift_station_to_m", "missing"),
+    ({"output": {"drift_station_every_m": 1e-300, "drift_station_to_m": 1e300}}, "output.drift_station_to_m",
+     "at most 10000"),
     ({"aero": {"kind": "constant_drag", "cd": 1}}, "aero.reference_area_m2", "missing"),
     ({"aero": {"kind": "tabel"}}, "aero.kind", "did you mean 'table'?"),
     ({"aero": {"kind": "none", "cd": 1}}, "aero.cd", "unknown key"),
