@@ -85,7 +85,7 @@ def _fly_command(args) -> int:
     summary = result.to_dict()
     summary["fragment"] = {"name": cfg.fragment.name, "mass_kg": float(body.mass_kg)}
     summary["aero"] = type(cfg.aero).__name__
-    if args.history:
+    if args.history and result.history is not None:
         np.savetxt(args.history, result.history, delimiter=",", header=",".join(HISTORY_COLUMNS), comments="",
                    fmt="%.10g")
         summary["history_file"] = str(args.history)

@@ -41,6 +41,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,6 +56,11 @@ from fragmodel.flight import (
     StopConditions,
 )
 from fragmodel.flight.state import InitialState
+
+if TYPE_CHECKING:  # fragmodel.geometry is imported where a [fragment] is parsed (trimesh is slow to load)
+    from fragmodel.aero.analytic import ConstantDrag, NoAero
+    from fragmodel.aero.table import CoefficientTable
+    from fragmodel.geometry import Fragment
 
 __all__ = [
     "FLY_SECTIONS",
@@ -397,8 +403,8 @@ class FlyConfig:
     """A parsed ``fragmodel fly`` file: the fragment, its aerodynamics, the initial state and the
     flight configuration."""
 
-    fragment: object
-    aero: object
+    fragment: Fragment
+    aero: CoefficientTable | ConstantDrag | NoAero
     initial: InitialState
     flight: FlightConfig
     source: str = "<config>"

@@ -196,7 +196,8 @@ def parse_template(doc: dict, source: str = "<template>") -> Template:
         raise ValueError(
             f"{source}: [fragment]: not allowed in a template (the manifest gives the fragments)"
         )
-    aero = doc.get("aero") if isinstance(doc.get("aero"), dict) else {}
+    section = doc.get("aero")
+    aero: dict = section if isinstance(section, dict) else {}
     method = aero.get("method")
     if method == "table":
         raise ValueError(
@@ -527,11 +528,14 @@ def _fragment(client, row: Row):
             tags=row.tags,
             notes=row.notes,
         )
+    mass = row.mass
+    if mass is None:  # validate() gives every row a mesh or its mass properties
+        raise ValueError(f"manifest row {row.line} ({row.name}): neither a mesh nor mass properties")
     return client.create_fragment(
         name=row.name,
-        mass_kg=row.mass["mass_kg"],
-        inertia_kg_m2=row.mass["inertia_kg_m2"],
-        characteristic_length_m=row.mass["characteristic_length_m"],
+        mass_kg=mass["mass_kg"],
+        inertia_kg_m2=mass["inertia_kg_m2"],
+        characteristic_length_m=mass["characteristic_length_m"],
         density_kg_m3=row.density_kg_m3,
         material=row.material,
         tags=row.tags,

@@ -154,4 +154,4 @@ def install(app: FastAPI, reads_need_key: bool) -> None:
             app.openapi_schema = build(app, reads_need_key)
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the document

@@ -571,7 +571,7 @@ def retry_delay(client, method: str, path: str, attempt: int, repeatable: bool, 
             delay = max(delay, min(client.backoff_max_s, float(response.headers.get("Retry-After", 0))))
         except ValueError:
             pass
-    why = type(exc).__name__ if exc is not None else str(response.status_code)
+    why = type(exc).__name__ if exc is not None or response is None else str(response.status_code)
     log.warning("%s %s: %s; retry %d in %.2f s", method, path, why, attempt + 1, delay)
     return delay
 
@@ -592,7 +592,7 @@ def _rewind(kw: dict) -> None:
 
 
 def _numbers(row: dict) -> dict:
-    out = {}
+    out: dict[str, int | float | str] = {}
     for k, v in row.items():
         try:
             out[k] = int(v)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Query, Request
@@ -136,7 +136,7 @@ def fragment_list(
     if sort.lstrip("-") not in SORTABLE:
         errors.append(f"sort: unknown column {sort!r}")
         sort = "id"
-    filters = {
+    filters: dict[str, Any] = {
         "name": name or None,
         "tag": tag or None,
         "material": material or None,
@@ -217,8 +217,8 @@ def fragment_page(fragment_id: Id, session: SessionDep, _read: ReadAccess) -> HT
     )
     table_items = []
     for t in tables:
-        pub = AeroDatabasePublic.of(t)
-        table_items.append({"t": pub, "warnings": _warnings(pub, t)})
+        table_pub = AeroDatabasePublic.of(t)
+        table_items.append({"t": table_pub, "warnings": _warnings(table_pub, t)})
     ens_items = []
     for e in ens_rows:
         pub = EnsemblePublic.of(e)
@@ -254,6 +254,8 @@ def mesh_image(fragment_id: Id, session: SessionDep, blobs: BlobsDep, _read: Rea
     if not row.mesh_sha256:
         return _png(render.unavailable_png("this fragment was given by its mass properties (no mesh)"))
     data = blobs.get(row.mesh_sha256)
+    if row.mesh_length_unit is None:
+        return _png(render.unavailable_png("this fragment's mesh has no recorded length unit"))
     loaded = fragments.load_mesh_bytes(data, row.mesh_filename or "mesh.stl", row.mesh_length_unit)
     png = render.mesh_png(
         loaded.mesh.vertices, loaded.mesh.faces, f"{row.name} ({len(loaded.mesh.faces)} faces)"
