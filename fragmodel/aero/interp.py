@@ -34,7 +34,49 @@ import math
 import numba as nb
 import numpy as np
 
-__all__ = ["interp_coefficients", "interp_many"]
+__all__ = ["atan2", "interp_coefficients", "interp_many"]
+
+# Cephes atan (S. L. Moshier, atan.c), double precision: atan(z) = z + z^3 P(z^2)/Q(z^2), |z| <= 0.66.
+_P0, _P1, _P2, _P3, _P4 = (-8.750608600031904122785e-1, -1.615753718733365076637e1,
+                           -7.500855792314704667340e1, -1.228866684490136173410e2,
+                           -6.485021904942025371773e1)
+_Q0, _Q1, _Q2, _Q3, _Q4 = (2.485846490142306297962e1, 1.650270098316988542046e2,
+                           4.328810604912902668951e2, 4.853903996359136964868e2,
+                           1.945506571482613964425e2)
+_PIO2_LO = 6.123233995736765886130e-17  # pi/2 - float64(pi/2)
+_PIO2 = 1.5707963267948966
+_PIO4 = 0.7853981633974483
+_PI = 3.141592653589793
+
+
+@nb.njit(inline="always", cache=True, nogil=True, error_model="numpy")
+def atan2(y, x):
+    """atan2 of the flow angles, branch-free so that a loop over lanes vectorises.
+
+    libm's atan2 is an opaque call that no loop vectoriser can widen; it was half the lane
+    kernel's time (docs/benchmarks.md). This one is arithmetic and selects only: fold the
+    arguments into t = min(|x|, |y|) / max(|x|, |y|) in [0, 1], reduce t > 0.66 about pi/4,
+    Cephes' rational approximation, then unfold (pi/2 - r, pi - r, the sign of y) with the low
+    part of pi/2 added back. Within 2 ulp of the correctly rounded result (glibc's) everywhere,
+    equal to it in ~2/3 of arguments; the same signed zeros, +-pi/2 and +-pi as C99 atan2
+    (tests/aero/test_atan2.py). Both flight kernels use it, so they agree bit for bit.
+    """
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    num = ax if swap else ay
+    den = ay if swap else ax
+    t = num / den if den != 0.0 else 0.0  # (a NaN stays NaN: a non-finite state must fail)
+    reduced = t > 0.66
+    z = (t - 1.0) / (t + 1.0) if reduced else t
+    zz = z * z
+    p = (((_P0 * zz + _P1) * zz + _P2) * zz + _P3) * zz + _P4
+    q = ((((zz + _Q0) * zz + _Q1) * zz + _Q2) * zz + _Q3) * zz + _Q4
+    r = z + z * (zz * p / q)
+    r = (_PIO4 + (r + 0.5 * _PIO2_LO)) if reduced else r
+    r = (_PIO2 - r + _PIO2_LO) if swap else r
+    r = (_PI - r + 2.0 * _PIO2_LO) if (x < 0.0 or (x == 0.0 and math.copysign(1.0, x) < 0.0)) else r
+    return math.copysign(r, y)
 
 
 @nb.njit(cache=True, fastmath=False, nogil=True)
@@ -62,8 +104,8 @@ def interp_coefficients(coef, mach_grid, alpha0, dalpha, beta0, dbeta, dx, dy, d
     nbeta = coef.shape[2]
     nc = coef.shape[3]
     # atan2 keeps full precision near the poles (asin(dy/|d|) loses half the digits there)
-    beta = math.atan2(dy, math.sqrt(dx * dx + dz * dz))
-    alpha = math.atan2(dz, dx)
+    beta = atan2(dy, math.sqrt(dx * dx + dz * dz))
+    alpha = atan2(dz, dx)
 
     fa = (alpha - alpha0) / dalpha
     ia = math.floor(fa)

@@ -69,7 +69,9 @@ _KERNEL = dict(cache=True, nogil=True, error_model="numpy")
 # The shared table lookup and atmosphere, compiled from the same source as leaves of this module.
 # Not cached on their own: numba's cache index is keyed by the source function, not by the
 # compile options, so a cached copy could be the original's (runtime on, Python error model).
-# They are compiled into, and cached with, every kernel that calls them.
+# They are compiled into, and cached with, every kernel that calls them. The same holds for the
+# flow angles' atan2 (fragmodel.aero.interp.atan2, shared with the lane kernel): numba's cache
+# does not follow a callee into another file, so a change there must come with a change here.
 _LEAF_NOCACHE = dict(_LEAF, cache=False)
 interp_coefficients = nb.njit(**_LEAF_NOCACHE)(_interp.interp_coefficients.py_func)
 atmosphere_state = nb.njit(**_LEAF_NOCACHE)(_atmosphere.atmosphere_state.py_func)

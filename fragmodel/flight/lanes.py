@@ -4,10 +4,10 @@ The scalar kernel (:func:`fragmodel.flight.kernels.run_batch`) integrates one me
 each derivative waits on the one before (two atan2, a sqrt, the table's cell index chain, the
 corner reads), so the core has little to overlap. Here ``K`` members ("lanes") advance together:
 the state is a ``(13, K)`` array, and every RK4 stage is a few branch-free loops over the lanes
-that LLVM turns into AVX2/AVX-512 code (gathers for the table corners). The two atan2 calls (and
-the standard atmosphere's exp/pow) stay scalar libm calls in a loop of their own: a vector math
-library would round differently, and these calls are independent across lanes, so the core
-overlaps them anyway.
+that LLVM turns into AVX2/AVX-512 code (gathers for the table corners). The two atan2 per
+derivative are :func:`fragmodel.aero.interp.atan2`, arithmetic and selects only, so their loop
+vectorises too (libm's atan2, an opaque call, was half of this kernel's time); the standard
+atmosphere's exp/pow stay scalar libm calls in a loop of their own.
 
 Same results as the scalar kernel, bit for bit: every floating-point operation of
 :func:`~fragmodel.flight.kernels.derivatives` and of the RK4 step is done in the same order with
@@ -47,6 +47,7 @@ import math
 import numba as nb
 import numpy as np
 
+from fragmodel.aero.interp import atan2
 from fragmodel.flight import kernels as K
 from fragmodel.flight.state import (
     IP,
@@ -68,7 +69,7 @@ from fragmodel.flight.state import (
     STOP_MAX_STEPS,
 )
 
-__all__ = ["ATAN2", "DEFAULT_LANES", "NOALIAS", "lane_atan2", "lane_support", "pad_table", "run_lanes"]
+__all__ = ["DEFAULT_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
 
 DEFAULT_LANES = 32  # chosen by bench/bench_lanes.py --lanes-sweep (docs/benchmarks.md, issue 13)
 
@@ -88,43 +89,6 @@ def _enable_noalias_option() -> bool:
 NOALIAS = _enable_noalias_option()
 
 
-def _register_atan2() -> str | None:
-    """Register glibc's atan2 core for the lane kernel under one symbol name.
-
-    numba's ``math.atan2`` goes through two wrappers (numba's helper, then glibc's ``atan2``
-    errno wrapper) before glibc's ``__ieee754_atan2``; the lanes call the core directly through
-    its exported alias ``__atan2_finite`` (GLIBC_2.15), which returns the same bits (the wrapper
-    only sets errno; tests/flight/test_lanes.py compares the two). About 10 % of the atan2 cost,
-    which is half of the lane kernel's time. Falls back to libm's ``atan2``, then to
-    ``math.atan2`` (returns None)."""
-    try:
-        import ctypes
-        import ctypes.util
-
-        import llvmlite.binding as ll
-
-        libm = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
-        addr = None
-        name = "atan2"
-        try:
-            libc = ctypes.CDLL(None)
-            dlvsym = libc.dlvsym
-            dlvsym.restype = ctypes.c_void_p
-            dlvsym.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p]
-            addr = dlvsym(libm._handle, b"__atan2_finite", b"GLIBC_2.15")
-            name = "__atan2_finite"
-        except Exception:  # pragma: no cover - not glibc
-            addr = None
-        if not addr:
-            addr = ctypes.cast(libm.atan2, ctypes.c_void_p).value
-            name = "atan2"
-        ll.add_symbol("fragmodel_lanes_atan2", addr)
-        return name
-    except Exception:  # pragma: no cover - no libm to load: math.atan2
-        return None
-
-
-ATAN2 = _register_atan2()
 # Lane leaves: no numba runtime (they allocate nothing), array arguments declared not to overlap.
 _LANE_LEAF = dict(cache=True, nogil=True, error_model="numpy", _nrt=False)
 if NOALIAS:
@@ -222,27 +186,15 @@ def _lane_front(Y, S, w, env):
         S[S_DZ, l] = c02 * ux + c12 * uy + c22 * uz
 
 
-def _lane_angles_py(S, w):
-    """Flow angles (scalar libm atan2, as in the table lookup; independent across lanes)."""
+@nb.njit(**_LANE_LEAF)
+def _lane_angles(S, w):
+    """Flow angles of every lane: the table lookup's branch-free atan2, so the loop vectorises."""
     for l in range(w):
         dx = S[S_DX, l]
         dy = S[S_DY, l]
         dz = S[S_DZ, l]
-        S[S_BETA, l] = _atan2(dy, math.sqrt(dx * dx + dz * dz))
-        S[S_ALPHA, l] = _atan2(dz, dx)
-
-
-if ATAN2 is not None:
-    _atan2 = nb.types.ExternalFunction("fragmodel_lanes_atan2", nb.float64(nb.float64, nb.float64))
-else:  # pragma: no cover
-    _atan2 = math.atan2
-_lane_angles = nb.njit(**_LANE_LEAF)(_lane_angles_py)
-
-
-@nb.njit(**_LANE_LEAF)
-def lane_atan2(y, x):
-    """The lane kernel's atan2 (for the test that it equals math.atan2 bit for bit)."""
-    return _atan2(y, x)
+        S[S_BETA, l] = atan2(dy, math.sqrt(dx * dx + dz * dz))
+        S[S_ALPHA, l] = atan2(dz, dx)
 
 
 @nb.njit(**_LANE_LEAF)

@@ -293,20 +293,5 @@ def test_lane_kernel_is_at_least_twice_the_scalar_kernel(fragment_body):
     assert ratio >= 2.0, f"lane kernel only {ratio:.2f}x the scalar kernel (CPU s: {best})"
 
 
-def test_the_lanes_atan2_returns_math_atan2s_bits():
-    """The lanes call glibc's atan2 core directly (lanes.ATAN2 names it); the scalar kernel's
-    math.atan2 goes through two wrappers to the same core. Same bits, special values included."""
-    import math
-
-    rng = np.random.default_rng(3)
-    ys = np.concatenate([rng.standard_normal(3000), rng.standard_normal(300) * 1e-300,
-                         [0.0, -0.0, np.inf, -np.inf, np.nan, 1e308, 5e-324, -1.0, 0.0]])
-    xs = np.concatenate([rng.standard_normal(3000), rng.standard_normal(300) * 1e300,
-                         [0.0, -0.0, 1.0, np.inf, 1.0, -1e-308, -5e-324, -0.0, -1.0]])
-    got = np.array([L.lane_atan2(a, b) for a, b in zip(ys, xs, strict=True)])
-    want = np.array([math.atan2(a, b) for a, b in zip(ys, xs, strict=True)])
-    np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64), err_msg=f"lanes atan2 = {L.ATAN2}")
-
-
 def test_stop_reason_codes_are_the_scalar_kernels():
     assert STOP_REASONS[K.N_EVENTS + 1] == "max_steps"
