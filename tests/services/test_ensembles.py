@@ -253,3 +253,48 @@ def test_figures_and_history_that_need_missing_data(client, fragment):
     h = client.get(f"/ensembles/{e['id']}/members/0/history")
     assert h.status_code == 404 and "history_every" in h.json()["error"]["message"]
     assert client.get(f"/ensembles/{e['id']}/figures/distance_histogram.png").status_code == 200
+
+
+def test_a_summary_of_the_old_format_is_cleared_by_migration_0005_and_recomputed_by_the_sweep(
+        client, fragment, settings):
+    """Summaries stored before the one summary builder (keys ``drift``,
+    ``final_angular_speed_rad_s``) are unknown to today's readers: migration 0005 clears them
+    and the reaper's sweep recomputes them from the stored members, identical to a fresh one."""
+    import importlib.util
+    from pathlib import Path
+
+    from alembic.migration import MigrationContext
+    from alembic.operations import Operations
+
+    from services.catalog.db import session_factory
+    from services.catalog.ensembles.models import Ensemble
+    from services.catalog.jobs.execute import sweep
+
+    r = client.post("/ensembles", json=_body(fragment, seed=70511))
+    assert r.status_code == 202, r.text
+    e = wait_for(client, r.json()["url"])
+    assert e["status"] == "done", e
+    fresh = dict(e["summary"])
+    old = {"n": 20, "drift": [{"x_m": 20.0}], "final_angular_speed_rad_s": {"median": 1.0}}
+    sessions = session_factory(settings.database_url_value)
+    with sessions.begin() as s:
+        s.get_one(Ensemble, e["id"]).summary = old
+    path = Path(__file__).resolve().parents[2] / "migrations/versions/2026_12_20_summary_one_builder.py"
+    spec = importlib.util.spec_from_file_location("m0005", path)
+    m0005 = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(m0005)
+    assert m0005.old_format(old) and not m0005.old_format(fresh)
+    from services.catalog.db import get_engine
+
+    with get_engine(settings.database_url_value).connect() as conn:  # the upgrade on the live database
+        with Operations.context(MigrationContext.configure(conn)):
+            m0005.upgrade()
+        conn.commit()
+    with sessions() as s:
+        assert s.get_one(Ensemble, e["id"]).summary is None, "cleared"
+    assert sweep(sessions=sessions, publish=lambda ids: None, settings=settings) is not None
+    again = client.get(e["url"]).json()["summary"]
+    assert again is not None and "lateral_drift" in again and "drift" not in again
+    fresh.pop("refreshed_at")
+    again.pop("refreshed_at")
+    assert again == fresh, "the recomputed summary is the one the ensemble had"

@@ -7,12 +7,13 @@ ensemble row's lock, so concurrent batches serialise their summaries and none is
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from sqlalchemy import and_, func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, sessionmaker
 
 from fragmodel.jsonsafe import to_jsonable
 from services.catalog.aero.models import AeroDatabase
@@ -20,6 +21,8 @@ from services.catalog.db import utcnow
 from services.catalog.ensembles.members import stations_of
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.fragments.models import Fragment
+
+log = logging.getLogger("fragcat.ensembles")
 
 # fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
 # use it, not here: this module is loaded when every API and worker process starts, and module-level
@@ -252,6 +255,42 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
     omega = quantile_block(members["final_angular_speed_rad_s"])
     ensemble.final_angular_speed_p50_rad_s = to_jsonable(omega["median"])
     ensemble.final_angular_speed_p95_rad_s = to_jsonable(omega["p95"])
+
+
+#: Finished ensembles whose summary is missing get it back this many at a time per reaper sweep.
+STALE_SUMMARIES_PER_SWEEP = 10
+
+
+def refresh_missing_summaries(
+    *, sessions: sessionmaker[Session], limit: int = STALE_SUMMARIES_PER_SWEEP
+) -> list[int]:
+    """Recompute the summary of finished ensembles (done or failed, with members) that have none:
+    those stored before the one summary builder (migration 0005 cleared their old-format blocks,
+    whose keys today's readers do not know). Running ensembles are left to their own batches.
+    One transaction per ensemble, the row locked (``SKIP LOCKED``: a batch or another sweeper
+    holding it wins); returns the ids refreshed."""
+    with sessions() as session:
+        ids = session.scalars(
+            select(Ensemble.id)
+            .where(Ensemble.summary.is_(None), Ensemble.n_done > 0, Ensemble.status.in_(("done", "failed")))
+            .order_by(Ensemble.id)
+            .limit(limit)
+        ).all()
+    refreshed = []
+    for ensemble_id in ids:
+        with sessions.begin() as session:
+            ensemble = session.scalar(
+                select(Ensemble)
+                .where(Ensemble.id == ensemble_id, Ensemble.summary.is_(None))
+                .with_for_update(skip_locked=True)
+            )
+            if ensemble is None:
+                continue
+            refresh_summary(session=session, ensemble=ensemble)
+            refreshed.append(ensemble_id)
+    if refreshed:
+        log.info("summaries refreshed for ensemble(s) %s (stored before the one summary builder)", refreshed)
+    return refreshed
 
 
 def catalogue_summary(

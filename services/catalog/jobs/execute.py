@@ -235,6 +235,13 @@ def sweep(
             take_over_host=take_over_host,
             everything=everything,
         )
+    # summaries cleared by migration 0005 (stored before the one summary builder) come back here
+    from services.catalog.ensembles.summaries import refresh_missing_summaries
+
+    try:
+        refresh_missing_summaries(sessions=sessions)
+    except Exception as exc:  # a summary must not stop the reaper; the next sweep tries again
+        log.warning("could not refresh missing summaries: %s", exc)
     if report.published:
         try:
             publish(report.published)
