@@ -13,6 +13,8 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, cast
 
 import numpy as np
 
@@ -61,9 +63,14 @@ class _Missing:
 MISSING = _Missing()
 
 
+#: A canonical value of a field (see :meth:`Field.expected`): bool, string or choice, number,
+#: integer, vector or numbers list, distribution or tolerance table, or null.
+Value = bool | str | int | float | list[float] | dict[str, Any] | None
+
+
 # ----------------------------------------------------------------------------- values
 
-def is_number(v) -> bool:
+def is_number(v: Any) -> bool:
     """A finite real number that is not a bool (numpy scalars included)."""
     if isinstance(v, bool | np.bool_):
         return False
@@ -74,7 +81,7 @@ def is_number(v) -> bool:
         return False
 
 
-def _is_int(v) -> bool:
+def _is_int(v: object) -> bool:
     return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
 
 
@@ -82,7 +89,7 @@ def _unit(f: Field) -> str:
     return f" ({f.unit})" if f.unit else ""
 
 
-def _scalar(f: Field, v, path: str, where: str):
+def _scalar(f: Field, v: Any, path: str, where: str) -> bool | str | int | float:
     if f.type == "bool":
         if not isinstance(v, bool):
             raise SchemaError(path, f"must be true or false, got {v!r}", where)
@@ -109,17 +116,22 @@ def _scalar(f: Field, v, path: str, where: str):
         if f.type == "integer":
             if not _is_int(v) and not float(v).is_integer():
                 raise SchemaError(path, f"must be a whole number, got {v!r}", where)
-            v = int(v)
+            num: int | float = int(v)
         else:
-            v = float(v)
-        problem = f.bound_problem(v)
+            num = float(v)
+        problem = f.bound_problem(num)
         if problem:
             raise SchemaError(path, f"{problem}, got {given!r}", where)
-        return v
+        return num
     raise AssertionError(f.type)  # pragma: no cover
 
 
-def _list(f: Field, v, path: str, where: str, length: int | None) -> list:
+def _float(f: Field, v: Any, path: str, where: str) -> float:
+    """:func:`_scalar` of a ``number`` field: ``float(v)`` within the bounds."""
+    return cast(float, _scalar(f, v, path, where))  # a number field returns float(v)
+
+
+def _list(f: Field, v: Any, path: str, where: str, length: int | None) -> list[float]:
     if not isinstance(v, list | tuple):
         n = f"{length} " if length else ""
         raise SchemaError(path, f"must be a list of {n}numbers{_unit(f)}, got {v!r}", where)
@@ -127,13 +139,13 @@ def _list(f: Field, v, path: str, where: str, length: int | None) -> list:
         raise SchemaError(path, f"must be a list of {length} finite numbers{_unit(f)}, got {list(v)!r}",
                           where)
     element = Field(f.name, "number", unit=f.unit, gt=f.gt, ge=f.ge, lt=f.lt, le=f.le)
-    out = [_scalar(element, x, f"{path}[{i}]", where) for i, x in enumerate(v)]
+    out = [_float(element, x, f"{path}[{i}]", where) for i, x in enumerate(v)]
     if f.increasing and any(b <= a for a, b in zip(out, out[1:], strict=False)):
         raise SchemaError(path, f"must be strictly increasing, got {out}", where)
     return out
 
 
-def decode_distribution(v, path: str, where: str = "ensemble") -> dict:
+def decode_distribution(v: Any, path: str, where: str = "ensemble") -> dict[str, Any]:
     """A number (= fixed) or a kind table -> the canonical ``{"kind": ..., ...}`` dict."""
     if is_number(v):
         return {"kind": "fixed", "value": float(v)}
@@ -153,23 +165,23 @@ def decode_distribution(v, path: str, where: str = "ensemble") -> dict:
     return {"kind": kind, **values}
 
 
-def _tolerance(f: Field, v, path: str, where: str):
+def _tolerance(f: Field, v: Any, path: str, where: str) -> float | dict[str, float]:
     if isinstance(v, dict):
         check_keys(v, TOLERANCE_GROUPS, path, where)
         element = Field(f.name, "number", gt=f.gt)
-        out = {}
+        out: dict[str, float] = {}
         for g in TOLERANCE_GROUPS:
             if g not in v:
                 raise SchemaError(join_path(path, g), f"missing (a tolerance table gives every group: "
                                                       f"{list(TOLERANCE_GROUPS)})", where)
-            out[g] = _scalar(element, v[g], join_path(path, g), where)
+            out[g] = _float(element, v[g], join_path(path, g), where)
         return out
     if not is_number(v):
         raise SchemaError(path, f"must be {f.expected()}, got {v!r}", where)
-    return _scalar(Field(f.name, "number", gt=f.gt), v, path, where)
+    return _float(Field(f.name, "number", gt=f.gt), v, path, where)
 
 
-def decode_value(f: Field, v, path: str, where: str = "ensemble"):
+def decode_value(f: Field, v: Any, path: str, where: str = "ensemble") -> Value:
     """One value of field ``f`` -> its canonical form (SchemaError naming ``path``)."""
     if v is None:
         if f.nullable:
@@ -189,7 +201,8 @@ def decode_value(f: Field, v, path: str, where: str = "ensemble"):
     raise AssertionError(t)  # pragma: no cover
 
 
-def check_keys(d: dict, allowed, path: str, where: str = "ensemble", *, tree: bool = False) -> None:
+def check_keys(d: Mapping[Any, Any], allowed: Iterable[str], path: str, where: str = "ensemble", *,
+               tree: bool = False) -> None:
     """Refuse the first key of ``d`` not in ``allowed`` with a did-you-mean (``tree``: ``d`` is
     a table of the ensemble tree, so a key renamed in version 2 gets its new name as the hint)."""
     from fragmodel.schema.fields import RENAMED
@@ -204,23 +217,25 @@ def check_keys(d: dict, allowed, path: str, where: str = "ensemble", *, tree: bo
             raise SchemaError(p, f"unknown key{hint}", where)
 
 
-def number(v, path: str, *, unit: str = "", gt=None, ge=None, lt=None, le=None,
-           where: str = "ensemble") -> float:
+def number(v: Any, path: str, *, unit: str = "", gt: float | None = None, ge: float | None = None,
+           lt: float | None = None, le: float | None = None, where: str = "ensemble") -> float:
     """A finite number within the bounds, as float."""
-    return _scalar(Field(path, "number", unit=unit, gt=gt, ge=ge, lt=lt, le=le), v, path, where)
+    return _float(Field(path, "number", unit=unit, gt=gt, ge=ge, lt=lt, le=le), v, path, where)
 
 
-def integer(v, path: str, *, gt=None, ge=None, le=None, where: str = "ensemble") -> int:
+def integer(v: Any, path: str, *, gt: float | None = None, ge: float | None = None, le: float | None = None,
+            where: str = "ensemble") -> int:
     """A whole number (an int, or a float without fraction) within the bounds, as int."""
-    return _scalar(Field(path, "integer", gt=gt, ge=ge, le=le), v, path, where)
+    # an integer field returns int(v)
+    return cast(int, _scalar(Field(path, "integer", gt=gt, ge=ge, le=le), v, path, where))
 
 
-def boolean(v, path: str, where: str = "ensemble") -> bool:
-    return _scalar(Field(path, "bool"), v, path, where)
+def boolean(v: Any, path: str, where: str = "ensemble") -> bool:
+    return cast(bool, _scalar(Field(path, "bool"), v, path, where))  # a bool field returns v, a bool
 
 
-def numbers(v, path: str, *, unit: str = "", gt=None, ge=None, increasing: bool = False,
-            nonempty: bool = False, where: str = "ensemble") -> list:
+def numbers(v: Any, path: str, *, unit: str = "", gt: float | None = None, ge: float | None = None,
+            increasing: bool = False, nonempty: bool = False, where: str = "ensemble") -> list[float]:
     """A list of finite numbers (each within the bounds), as floats."""
     out = _list(Field(path, "numbers", unit=unit, gt=gt, ge=ge, increasing=increasing), v, path, where, None)
     if nonempty and not out:
@@ -230,7 +245,7 @@ def numbers(v, path: str, *, unit: str = "", gt=None, ge=None, increasing: bool 
 
 # ----------------------------------------------------------------------------- tables
 
-def _apply_rules(section: str, values: dict, given: frozenset, path: str, where: str) -> None:
+def _apply_rules(section: str, values: dict[str, Any], given: frozenset[str], path: str, where: str) -> None:
     for rule in rules_of(section):
         bad = rule.check(values, given)
         if bad is not None:
@@ -238,8 +253,9 @@ def _apply_rules(section: str, values: dict, given: frozenset, path: str, where:
             raise SchemaError(join_path(path, key) if key else path, problem, where)
 
 
-def decode_table(sec: Section, d: dict, path: str, where: str = "ensemble", *, rules: str | None = None,
-                 extra_keys=(), spellings=(), require=()) -> dict:
+def decode_table(sec: Section, d: object, path: str, where: str = "ensemble", *, rules: str | None = None,
+                 extra_keys: Sequence[str] = (), spellings: Sequence[Field] = (),
+                 require: Sequence[str] = ()) -> dict[str, Any]:
     """The fields of one table: keys checked, values decoded, defaults filled, rules applied.
 
     Returns the canonical values of the fields (and of the given ``spellings``; the caller
@@ -249,7 +265,7 @@ def decode_table(sec: Section, d: dict, path: str, where: str = "ensemble", *, r
     fields = tuple(sec.fields) + tuple(spellings)
     check_keys(d, tuple(f.name for f in fields) + tuple(sec.keys()[len(sec.fields):]) + tuple(extra_keys),
                path, where, tree=True)
-    out = {}
+    out: dict[str, Any] = {}
     for f in fields:
         p = join_path(path, f.name)
         if f.name in d:
@@ -263,8 +279,8 @@ def decode_table(sec: Section, d: dict, path: str, where: str = "ensemble", *, r
     return out
 
 
-def decode_section(name: str, d=MISSING, path: str | None = None, where: str = "ensemble",
-                   require=()) -> dict:
+def decode_section(name: str, d: Any = MISSING, path: str | None = None, where: str = "ensemble",
+                   require: Sequence[str] = ()) -> dict[str, Any]:
     """One section of the tree (``initial``, ``stop``, ``environment``, ``integrator``,
     ``output``) -> its canonical table. ``d`` may be :data:`MISSING` (not given: the defaults,
     or an error for ``stop``); ``require`` names fields that this input format needs (the fly
@@ -293,7 +309,7 @@ def decode_section(name: str, d=MISSING, path: str | None = None, where: str = "
     return values
 
 
-def _initial_spellings(values: dict, given: frozenset) -> None:
+def _initial_spellings(values: dict[str, Any], given: frozenset[str]) -> None:
     if values.get("euler_deg") is not None:
         from fragmodel.frames import matrix_to_quat, rotation_matrix_ypr
 
@@ -306,7 +322,7 @@ def _initial_spellings(values: dict, given: frozenset) -> None:
             float(x) for x in np.deg2rad(np.asarray(values["angular_velocity_body_deg_s"], dtype=float))]
 
 
-def _output_spellings(values: dict) -> None:
+def _output_spellings(values: dict[str, Any]) -> None:
     every = values.get("drift_station_every_m")
     if every is not None:
         to = values["drift_station_to_m"]
@@ -314,7 +330,7 @@ def _output_spellings(values: dict) -> None:
         values["drift_stations_m"] = [float(x) for x in every * k]
 
 
-def decode_aero(d=MISSING, path: str = "aero", where: str = "ensemble") -> dict:
+def decode_aero(d: object = MISSING, path: str = "aero", where: str = "ensemble") -> dict[str, Any]:
     """The ``aero`` table (``kind`` = table | constant_drag | none, plus ``rate_damping``)."""
     if d is MISSING:
         return dict(AERO_DEFAULT)
@@ -331,13 +347,13 @@ def decode_aero(d=MISSING, path: str = "aero", where: str = "ensemble") -> dict:
     return {"kind": kind, **values}
 
 
-def _top(tree, where: str) -> dict:
+def _top(tree: object, where: str) -> dict[str, Any]:
     if not isinstance(tree, dict):
         raise SchemaError("", f"must be a table (object), got {type(tree).__name__}", where)
     return tree
 
 
-def decode_ensemble(tree: dict, where: str = "ensemble") -> dict:
+def decode_ensemble(tree: dict[str, Any], where: str = "ensemble") -> dict[str, Any]:
     """An ensemble tree (version 2; see :mod:`fragmodel.schema`) -> its canonical form.
 
     Raises
@@ -365,7 +381,7 @@ def decode_ensemble(tree: dict, where: str = "ensemble") -> dict:
 _TOP = Section("", ENSEMBLE_FIELDS)
 
 
-def decode_flight(tree: dict, where: str = "flight") -> dict:
+def decode_flight(tree: dict[str, Any], where: str = "flight") -> dict[str, Any]:
     """A flight-configuration tree (``stop``, ``environment``, ``integrator``, ``output`` and
     ``aero.rate_damping``) -> its canonical form ``{stop, environment, integrator, output,
     aero: {rate_damping}}``. An ``aero`` table with a ``kind`` is checked as the ensemble's."""
@@ -380,7 +396,7 @@ def decode_flight(tree: dict, where: str = "flight") -> dict:
     return out
 
 
-def canonical_json(tree) -> bytes:
+def canonical_json(tree: dict[str, Any]) -> bytes:
     """Sorted keys, no whitespace, floats by ``repr`` (Python's shortest round-trip form), no
     NaN/inf: the bytes the input hash is taken of. Pass a canonical tree
     (:func:`decode_ensemble` output)."""

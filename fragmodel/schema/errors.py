@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterable
 
 __all__ = ["SchemaError", "did_you_mean", "join_path", "toml_location"]
 
@@ -27,20 +28,20 @@ class SchemaError(ValueError):
         head = path or where
         super().__init__(f"{head}: {problem}" if head else problem)
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[SchemaError], tuple[str, str, str]]:
         return (type(self), (self.path, self.problem, self.where))
 
 
-def did_you_mean(key, allowed) -> str:
+def did_you_mean(key: object, allowed: Iterable[object]) -> str:
     """``"; did you mean 'n'?"`` for a close match among ``allowed``, else the list of them."""
-    allowed = [str(a) for a in allowed]
-    close = difflib.get_close_matches(str(key), allowed, n=1)
+    names = [str(a) for a in allowed]
+    close = difflib.get_close_matches(str(key), names, n=1)
     if close:
         return f"; did you mean {close[0]!r}?"
-    return f"; expected one of {sorted(allowed)}"
+    return f"; expected one of {sorted(names)}"
 
 
-def join_path(path: str, key) -> str:
+def join_path(path: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{path}[{key}]"
     return f"{path}.{key}" if path else str(key)

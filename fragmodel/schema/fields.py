@@ -17,9 +17,9 @@ same rule functions.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 __all__ = [
     "REQUIRED",
@@ -52,7 +52,7 @@ REQUIRED: Any = _Required()
 TOLERANCE_GROUPS = ("position_m", "velocity_m_s", "quaternion", "omega_rad_s")
 
 
-def _fmt(x) -> str:
+def _fmt(x: float) -> str:
     """A bound for messages: 0.2, 1e-13, 9223372036854775807 (whole numbers in full)."""
     if float(x).is_integer() and abs(x) < 2 ** 64:
         return str(int(x))
@@ -166,9 +166,9 @@ class Section:
     """A table of the tree (``stop``, ``integrator.control``, one kind of ``aero``...)."""
 
     name: str
-    fields: tuple
+    fields: tuple[Field, ...]
     description: str = ""
-    subsections: tuple = ()  # names (dotted, in SECTIONS) of nested tables
+    subsections: tuple[str, ...] = ()  # names (dotted, in SECTIONS) of nested tables
     required: bool = False
 
     def field(self, name: str) -> Field:
@@ -177,8 +177,14 @@ class Section:
                 return f
         raise KeyError(name)
 
-    def keys(self) -> tuple:
+    def keys(self) -> tuple[str, ...]:
         return tuple(f.name for f in self.fields) + tuple(s.rsplit(".", 1)[-1] for s in self.subsections)
+
+
+#: What a rule returns: ``(key, problem)`` (``key`` None for the table itself), or None when it holds.
+RuleResult = tuple[str | None, str] | None
+#: A rule's check: ``(decoded values of the table, keys the input gave) -> RuleResult``.
+RuleCheck = Callable[[dict[str, Any], frozenset[str]], RuleResult]
 
 
 @dataclass(frozen=True)
@@ -192,12 +198,12 @@ class Rule:
 
     section: str  # "" = the top level, else a name of SECTIONS / "aero.<kind>" / "distribution.<kind>"
     name: str
-    check: Callable[[dict, frozenset], tuple[str | None, str] | None] = field(compare=False)
+    check: RuleCheck = field(compare=False)
 
 
 # ----------------------------------------------------------------------------- distributions
 
-def _d(name, **kw) -> Field:
+def _d(name: str, **kw: Any) -> Field:
     return Field(name, "number", **kw)
 
 
@@ -222,20 +228,22 @@ DISTRIBUTION_KINDS: dict[str, Section] = {
 }
 
 
-def support_min(d) -> float:
+def support_min(d: float | dict[str, Any]) -> float:
     """Smallest value a distribution (a number or a kind table, decoded or not) can give."""
     if isinstance(d, int | float) and not isinstance(d, bool):
         return float(d)
-    kind = d.get("kind")
+    # not a number, so a kind table (mypy cannot narrow "float minus bool"; a bool fails at .get as before)
+    table = cast("dict[str, Any]", d)
+    kind = table.get("kind")
     if kind == "fixed":
-        return float(d["value"])
+        return float(table["value"])
     if kind in ("uniform", "loguniform"):
-        return float(d["low"])
+        return float(table["low"])
     if kind == "lognormal":
         return 0.0
     if kind == "normal":
         return -math.inf
-    return float(min(d["values"]))
+    return float(min(table["values"]))
 
 
 # ----------------------------------------------------------------------------- the tree
@@ -399,8 +407,8 @@ RENAMED = {
 
 # ----------------------------------------------------------------------------- rules
 
-def _one_of(keys: tuple, label: str | None = None):
-    def check(values, given):
+def _one_of(keys: tuple[str, ...], label: str | None = None) -> RuleCheck:
+    def check(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
         got = [k for k in keys if k in given and values.get(k) is not None]
         if len(got) > 1:
             return None, f"give one of {', '.join(keys)} (got {got})"
@@ -408,7 +416,7 @@ def _one_of(keys: tuple, label: str | None = None):
     return check
 
 
-def _rule_stop(values, given):
+def _rule_stop(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     speeds = ("horizontal_speed_m_s", "speed_m_s", "distance_m", "time_s")
     if not (values.get("ground") is True or any(values.get(k) is not None for k in speeds)):
         return None, ("no stop condition: give at least one of horizontal_speed_m_s, speed_m_s, "
@@ -416,18 +424,18 @@ def _rule_stop(values, given):
     return None
 
 
-def _norm(v) -> float:
+def _norm(v: Iterable[float]) -> float:
     return math.sqrt(sum(float(x) * float(x) for x in v))
 
 
-def _rule_velocity(values, given):
+def _rule_velocity(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     v = values.get("velocity_m_s")
     if v is not None and _norm(v) <= 0:
         return "velocity_m_s", "the nominal initial velocity must be non-zero"
     return None
 
 
-def _rule_quaternion(values, given):
+def _rule_quaternion(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     q = values.get("quaternion")
     if q is not None and _norm(q) == 0:
         return "quaternion", "must be non-zero"
@@ -438,7 +446,7 @@ def _rule_quaternion(values, given):
 MAX_STATIONS = 10_000
 
 
-def _rule_stations_to(values, given):
+def _rule_stations_to(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     every, to = values.get("drift_station_every_m"), values.get("drift_station_to_m")
     if every is not None and to is None:
         return "drift_station_to_m", "missing (needed with drift_station_every_m)"
@@ -453,7 +461,7 @@ def _rule_stations_to(values, given):
 _CONSTANT_ONLY = ("temperature_k", "pressure_pa", "gas_constant_j_kg_k")
 
 
-def _rule_standard_atmosphere(values, given):
+def _rule_standard_atmosphere(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     if values.get("atmosphere") != "standard":
         return None
     sec = SECTIONS["environment"]
@@ -467,20 +475,20 @@ def _rule_standard_atmosphere(values, given):
     return None
 
 
-def _rule_low_high(values, given):
+def _rule_low_high(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     lo, hi = values.get("low"), values.get("high")
     if lo is not None and hi is not None and lo > hi:
         return None, f"low must not exceed high ({lo} > {hi})"
     return None
 
 
-def _rule_values_nonempty(values, given):
+def _rule_values_nonempty(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     if not values.get("values"):
         return "values", "must be a non-empty list of numbers"
     return None
 
 
-def _rule_spin_magnitude(values, given):
+def _rule_spin_magnitude(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     d = values.get("angular_speed_deg_s")
     if d is not None and support_min(d) < 0:
         return "angular_speed_deg_s", ("is a magnitude: its distribution must not give negative values "
@@ -488,7 +496,7 @@ def _rule_spin_magnitude(values, given):
     return None
 
 
-def _rule_scale_positive(values, given):
+def _rule_scale_positive(values: dict[str, Any], given: frozenset[str]) -> RuleResult:
     d = values.get("scale")
     if d is None:
         return None

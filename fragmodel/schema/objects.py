@@ -8,11 +8,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from fragmodel.schema.codec import SCHEMA_VERSION, decode_ensemble, decode_flight
 from fragmodel.schema.errors import SchemaError
 from fragmodel.schema.fields import ENSEMBLE_FIELDS, FLIGHT_SECTIONS, SECTION_NAMES
 from fragmodel.schema.upgrade import upgrade
+
+if TYPE_CHECKING:  # annotations only: the science packages import fragmodel.schema themselves
+    from fragmodel.aero.analytic import ConstantDrag, NoAero
+    from fragmodel.aero.table import CoefficientTable
+    from fragmodel.ensemble.spec import EnsembleSpec
+    from fragmodel.flight.config import (
+        EnvironmentConfig,
+        FlightConfig,
+        IntegratorConfig,
+        StopConditions,
+    )
+    from fragmodel.flight.state import InitialState
+    from fragmodel.geometry import Fragment
+
+_T = TypeVar("_T")
 
 __all__ = [
     "flight_config",
@@ -28,7 +45,8 @@ __all__ = [
 ]
 
 
-def _plain(v):
+def _plain(v: object) -> Any:
+    """``v`` as plain JSON values (str keys, lists, Python numbers); refuses NaN/inf."""
     import numpy as np
 
     if isinstance(v, dict):
@@ -47,7 +65,7 @@ def _plain(v):
     return v
 
 
-def _build(path: str, cls, **kwargs):
+def _build(path: str, cls: Callable[..., _T], **kwargs: Any) -> _T:
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as exc:
@@ -56,21 +74,21 @@ def _build(path: str, cls, **kwargs):
 
 # ----------------------------------------------------------------------------- flight
 
-def stop_conditions(stop: dict):
+def stop_conditions(stop: dict[str, Any]) -> StopConditions:
     """Canonical ``stop`` table -> :class:`fragmodel.flight.StopConditions`."""
     from fragmodel.flight import StopConditions
 
     return _build("stop", StopConditions, **stop)
 
 
-def environment_config(env: dict):
+def environment_config(env: dict[str, Any]) -> EnvironmentConfig:
     """Canonical ``environment`` table -> :class:`fragmodel.flight.EnvironmentConfig`."""
     from fragmodel.flight import EnvironmentConfig
 
     return _build("environment", EnvironmentConfig, **{**env, "wind_m_s": tuple(env["wind_m_s"])})
 
 
-def integrator_config(integ: dict):
+def integrator_config(integ: dict[str, Any]) -> IntegratorConfig:
     """Canonical ``integrator`` table -> :class:`fragmodel.flight.IntegratorConfig`."""
     from fragmodel.flight import IntegratorConfig, StepControl
 
@@ -78,7 +96,7 @@ def integrator_config(integ: dict):
     return _build("integrator", IntegratorConfig, **{**integ, "control": control})
 
 
-def initial_state(initial: dict):
+def initial_state(initial: dict[str, Any]) -> InitialState:
     """Canonical ``initial`` table -> :class:`fragmodel.flight.state.InitialState`."""
     from fragmodel.flight.state import InitialState
 
@@ -87,7 +105,7 @@ def initial_state(initial: dict):
                   omega_body_rad_s=initial["angular_velocity_body_rad_s"])
 
 
-def _config(c: dict):
+def _config(c: dict[str, Any]) -> FlightConfig:
     from fragmodel.flight import FlightConfig
 
     return _build("output", FlightConfig, stops=stop_conditions(c["stop"]),
@@ -100,14 +118,14 @@ def _config(c: dict):
 _ENSEMBLE_ONLY = frozenset(f.name for f in ENSEMBLE_FIELDS) | {"initial"}
 
 
-def flight_config(tree: dict):
+def flight_config(tree: dict[str, Any]) -> FlightConfig:
     """A flight tree (or an ensemble tree: its flight sections) -> :class:`FlightConfig`."""
     if isinstance(tree, dict) and _ENSEMBLE_ONLY & set(tree):
         tree = {k: tree[k] for k in FLIGHT_SECTIONS + ("aero",) if k in tree}
     return _config(decode_flight(tree))
 
 
-def flight_tree(config) -> dict:
+def flight_tree(config: FlightConfig) -> dict[str, Any]:
     """:class:`FlightConfig` -> its canonical flight tree {stop, environment, integrator,
     output, aero: {rate_damping}}."""
     if not dataclasses.is_dataclass(config) or isinstance(config, type) or not hasattr(config, "stops"):
@@ -122,7 +140,7 @@ def flight_tree(config) -> dict:
 
 # ----------------------------------------------------------------------------- aero
 
-def aero_tree(aero) -> dict:
+def aero_tree(aero: object) -> dict[str, Any]:
     """An aerodynamic model -> its ``aero`` table without ``rate_damping``: analytic models in
     full, a coefficient table by kind and identity fields."""
     from fragmodel.aero.table import CoefficientTable
@@ -142,7 +160,8 @@ def aero_tree(aero) -> dict:
                               "NoAero can be described)")
 
 
-def aero_model(aero: dict, table=None):
+def aero_model(aero: dict[str, Any],
+               table: CoefficientTable | None = None) -> CoefficientTable | ConstantDrag | NoAero:
     """A canonical ``aero`` table -> the model (``table`` is the CoefficientTable of kind table)."""
     from fragmodel.flight import ConstantDrag, NoAero
 
@@ -159,7 +178,8 @@ def aero_model(aero: dict, table=None):
 
 # ----------------------------------------------------------------------------- ensemble
 
-def ensemble_spec(tree: dict, fragment, table=None):
+def ensemble_spec(tree: dict[str, Any], fragment: Fragment,
+                  table: CoefficientTable | None = None) -> EnsembleSpec:
     """An ensemble tree (v1 or v2; decoded here) -> :class:`fragmodel.ensemble.EnsembleSpec`."""
     from fragmodel.ensemble.distributions import Distribution
     from fragmodel.ensemble.spec import EnsembleSpec
@@ -182,7 +202,7 @@ def ensemble_spec(tree: dict, fragment, table=None):
         raise SchemaError("", str(exc)) from None
 
 
-def ensemble_tree(spec) -> dict:
+def ensemble_tree(spec: EnsembleSpec) -> dict[str, Any]:
     """:class:`EnsembleSpec` -> its canonical v2 tree."""
     flight = flight_tree(spec.config)
     tree = {

@@ -14,6 +14,7 @@ v2 path of a refused value).
 from __future__ import annotations
 
 import copy
+from typing import Any
 
 from fragmodel.schema.codec import SCHEMA_VERSION, check_keys
 from fragmodel.schema.errors import SchemaError
@@ -27,7 +28,7 @@ V1_OPTION_KEYS = ("environment", "integrator", "rate_damping", "drift_stations_m
 V1_INITIAL_KEYS = ("position_m", "velocity_m_s", "quaternion", "omega_body_rad_s")
 
 
-def is_v1(d) -> bool:
+def is_v1(d: object) -> bool:
     """Whether ``d`` is a version-1 stored spec or a version-1 API body."""
     if not isinstance(d, dict):
         return False
@@ -37,7 +38,7 @@ def is_v1(d) -> bool:
     return version == 1 and not isinstance(version, bool)
 
 
-def _initial(ini):
+def _initial(ini: object) -> object:
     if not isinstance(ini, dict):
         return ini
     out = {k: v for k, v in ini.items() if k != "omega_body_rad_s"}
@@ -46,7 +47,7 @@ def _initial(ini):
     return out
 
 
-def _flight(out: dict, cfg: dict, stop_key: str) -> None:
+def _flight(out: dict[str, Any], cfg: dict[str, Any], stop_key: str) -> None:
     """Move the v1 FlightConfig keys of ``cfg`` into the v2 sections of ``out``."""
     rest = dict(cfg)
     if stop_key in rest:
@@ -68,7 +69,7 @@ def _flight(out: dict, cfg: dict, stop_key: str) -> None:
         out["config"] = rest  # refused by decode_ensemble, naming the key
 
 
-def _v1_spec(d: dict) -> dict:
+def _v1_spec(d: dict[str, Any]) -> dict[str, Any]:
     out = {k: copy.deepcopy(v) for k, v in d.items() if k not in ("config", "initial")}
     out["version"] = SCHEMA_VERSION
     if "initial" in d:
@@ -80,7 +81,7 @@ def _v1_spec(d: dict) -> dict:
     return out
 
 
-def _v1_body(d: dict) -> dict:
+def _v1_body(d: dict[str, Any]) -> dict[str, Any]:
     out = {k: copy.deepcopy(v) for k, v in d.items() if k not in ("sampling", "options")}
     if out.get("aero", 0) is None:
         del out["aero"]
@@ -107,7 +108,7 @@ def _v1_body(d: dict) -> dict:
     return out
 
 
-def upgrade(stored: dict) -> dict:
+def upgrade(stored: dict[str, Any]) -> dict[str, Any]:
     """A version-1 stored spec or version-1 API body -> the version-2 tree; a v2 tree (or a
     v2 body) is returned as a copy. Not validated (decode the result)."""
     if not isinstance(stored, dict):

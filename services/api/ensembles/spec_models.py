@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Any, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeVar, Union
 
 from pydantic import (
     AfterValidator,
@@ -32,6 +32,11 @@ from pydantic import (
 from pydantic import Field as PField
 
 from fragmodel.schema import fields as F
+
+if TYPE_CHECKING:  # what model_validator(mode="after") makes of a function (annotations only)
+    from pydantic._internal._decorators import ModelValidatorDecoratorInfo, PydanticDescriptorProxy
+
+_T = TypeVar("_T")
 
 __all__ = [
     "EnsembleTree",
@@ -109,6 +114,7 @@ def _type(f: F.Field) -> Any:
         return Annotated[str, PField(strict=True, max_length=f.max_length)]
     if t == "choice":
         return Literal[f.choices]
+    # the element types below are built at run time: mypy sees a variable where a type belongs (valid-type)
     if t == "vector":
         element = _number(F.Field(f.name, "number"))
         return Annotated[list[element], PField(min_length=f.length, max_length=f.length)]  # type: ignore[valid-type]
@@ -124,7 +130,7 @@ def _type(f: F.Field) -> Any:
     raise AssertionError(t)  # pragma: no cover
 
 
-def _field(f: F.Field) -> tuple:
+def _field(f: F.Field) -> tuple[Any, Any]:
     """``(annotation, FieldInfo)`` for create_model."""
     ann = _type(f)
     if f.nullable:
@@ -139,17 +145,17 @@ def _field(f: F.Field) -> tuple:
     return ann, PField(default, description=_describe(f), json_schema_extra=unit or None)
 
 
-def _copy(d):
+def _copy(d: _T) -> _T:
     import copy
 
     return copy.deepcopy(d)
 
 
-def _rules_validator(section: str):
+def _rules_validator(section: str) -> PydanticDescriptorProxy[ModelValidatorDecoratorInfo]:
     """An after-validator running the schema's rules of ``section`` on the model's values."""
     rules = F.rules_of(section)
 
-    def check(self):
+    def check(self: BaseModel) -> BaseModel:
         values = self.model_dump()
         given = frozenset(self.model_fields_set)
         for rule in rules:
@@ -162,13 +168,16 @@ def _rules_validator(section: str):
     return model_validator(mode="after")(check)
 
 
-def _model(name: str, sec: F.Section, rules: str, doc: str, extra_fields: dict | None = None,
-           spellings: tuple = ()) -> type[BaseModel]:
+def _model(name: str, sec: F.Section, rules: str, doc: str,
+           extra_fields: dict[str, tuple[Any, Any]] | None = None,
+           spellings: tuple[F.Field, ...] = ()) -> type[BaseModel]:
     fields = {f.name: _field(f) for f in tuple(sec.fields) + tuple(spellings)}
     fields.update(extra_fields or {})
     validators = {"_rules": _rules_validator(rules)} if F.rules_of(rules) else {}
-    model = create_model(name, __config__=_FORBID, __doc__=doc, __validators__=validators,  # type: ignore[call-overload]
-                         **fields)
+    # call-overload (here and below): mypy matches the **fields dict against create_model's own
+    # __config__/__doc__/__validators__ parameters too, so no overload of the stub fits
+    model: type[BaseModel] = create_model(  # type: ignore[call-overload]
+        name, __config__=_FORBID, __doc__=doc, __validators__=validators, **fields)
     return model
 
 
@@ -179,6 +188,7 @@ DISTRIBUTION_MODELS: dict[str, type[BaseModel]] = {
                  {"kind": (Literal[kind], PField(..., description="distribution kind"))})
     for kind, sec in F.DISTRIBUTION_KINDS.items()
 }
+# valid-type: a union of the generated models, built at run time
 DistributionModel = Annotated[Union[tuple(DISTRIBUTION_MODELS.values())], Discriminator("kind")]  # type: ignore[valid-type]  # noqa: UP007, E501
 
 ToleranceGroups = create_model(  # type: ignore[call-overload]
@@ -223,7 +233,7 @@ AeroModel = Annotated[Union[tuple(AERO_MODELS.values())], Discriminator("kind")]
 
 # ----------------------------------------------------------------------------- the tree
 
-def _section_field(name: str) -> tuple:
+def _section_field(name: str) -> tuple[Any, Any]:
     model = SECTION_MODELS[name]
     if F.SECTIONS[name].required:
         return model, PField(..., description=F.SECTIONS[name].description)
@@ -231,7 +241,7 @@ def _section_field(name: str) -> tuple:
 
 
 #: The fields of the tree for create_model (the API body adds fragment_id and aero_database_id).
-TREE_FIELDS: dict[str, tuple] = {
+TREE_FIELDS: dict[str, tuple[Any, Any]] = {
     **{f.name: _field(f) for f in F.ENSEMBLE_FIELDS},
     **{name: _section_field(name) for name in F.SECTION_NAMES},
     "aero": (AeroModel, PField(default_factory=lambda: NoneAero(kind="none"),

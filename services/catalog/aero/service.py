@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
@@ -165,20 +165,20 @@ def create_computed(
 
 def _create_cfd_checked(
     *,
-    session,
-    blobs,
-    fragment,
-    method,
-    mach,
-    step_deg,
-    symmetry,
-    options,
-    reference_area_m2,
-    reference_length_m,
-    chunk_directions,
-    max_points,
-    **_,
-):
+    session: Session,
+    blobs: BlobStore,
+    fragment: Fragment,
+    method: str,
+    mach: list[float],
+    step_deg: float,
+    symmetry: str | list,
+    options: dict | None,
+    reference_area_m2: float | None,
+    reference_length_m: float | None,
+    chunk_directions: int,
+    max_points: int | None,
+    **_: object,  # the rest of create_computed's locals()
+) -> tuple[AeroDatabase, bool, list[int]]:
     from services.catalog.aero.cfd import create_cfd
 
     if not mach:
@@ -268,10 +268,12 @@ def import_csv(
         finished_at=utcnow(),
     )
     _store_table(session=session, blobs=blobs, row=row, table=table)
-    return add_unless_hashed(session, row, AeroDatabase)
+    # add_unless_hashed (services.catalog.db, unannotated) returns (row or the existing one, created)
+    stored: tuple[AeroDatabase, bool] = add_unless_hashed(session, row, AeroDatabase)
+    return stored
 
 
-def table_warnings(table) -> list[dict]:
+def table_warnings(table: CoefficientTable) -> list[dict[str, Any]]:
     """What a user of the table should know, from its ``flags``, counted per kind:
     ``subsonic_extrapolated`` (Mach numbers scaled by the blunt-body drag law instead of computed),
     ``pole_rows_averaged`` (a file's values along a pole row disagreed and were averaged),
@@ -322,7 +324,7 @@ def table_warnings(table) -> list[dict]:
     return out
 
 
-def _store_table(*, session: Session, blobs: BlobStore, row: AeroDatabase, table) -> None:
+def _store_table(*, session: Session, blobs: BlobStore, row: AeroDatabase, table: CoefficientTable) -> None:
     row.table_sha256 = blobs.put(session=session, data=table.to_npz_bytes(), media_type=TABLE_MEDIA_TYPE)
     row.warnings = table_warnings(table)
     summary = table.summary(0)

@@ -7,7 +7,7 @@ cannot give a useful answer), ``stored_tree`` (a stored spec as the v2 tree) and
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy.orm import Session
@@ -23,10 +23,13 @@ from services.catalog.fragments.models import Fragment
 
 if TYPE_CHECKING:  # annotations only; fragmodel.aero/ensemble load numba and scipy (~3 s at every
     # API and worker start: tests/services/test_runner_scale.py), so _science imports them itself
+    from fragmodel.aero.table import CoefficientTable
     from fragmodel.ensemble.spec import EnsembleSpec
+    from fragmodel.geometry import Fragment as ScienceFragment
 
 
-def build_spec(*, science_fragment, table, tree: dict) -> EnsembleSpec:
+def build_spec(*, science_fragment: ScienceFragment, table: CoefficientTable | None,
+               tree: dict[str, Any]) -> EnsembleSpec:
     """A validated ``fragmodel.ensemble.EnsembleSpec`` from an ensemble tree (the body of
     ``POST /ensembles`` without ``fragment_id`` / ``aero_database_id``).
 
@@ -47,7 +50,7 @@ def build_spec(*, science_fragment, table, tree: dict) -> EnsembleSpec:
     return spec
 
 
-def stored_tree(ensemble: Ensemble) -> dict:
+def stored_tree(ensemble: Ensemble) -> dict[str, Any]:
     """The stored spec of ``ensemble`` as a v2 ensemble tree (``fragmodel.schema.upgrade``: a
     row not yet migrated still reads as v2), with ``n`` the members requested so far."""
     return {**schema.upgrade(dict(ensemble.spec)), "n": int(ensemble.n_requested)}
@@ -59,11 +62,12 @@ def stored_tree(ensemble: Ensemble) -> dict:
 MAX_RK4_DT_S = 1e-3
 
 
-def check_flight(spec) -> None:
+def check_flight(spec: EnsembleSpec) -> None:
     """Refuse flights that are valid numbers but cannot give a useful answer (Invalid, naming the
     field): a stop speed at or above the initial speed (every member stops at distance 0), an RK4
     step above :data:`MAX_RK4_DT_S` or longer than the stop time."""
     stops = spec.config.stops
+    assert stops is not None, "FlightConfig refuses a configuration without stops"
     v0 = np.asarray(spec.velocity_m_s, dtype=float)
     speed0 = float(np.linalg.norm(v0))
     if stops.speed_m_s is not None and stops.speed_m_s >= speed0:

@@ -9,9 +9,10 @@ from __future__ import annotations
 import hashlib
 import re
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from sqlalchemy import asc, desc, func, select
@@ -29,8 +30,10 @@ from services.catalog.hashing import input_hash
 # an embedded restart resuming its batches after 18-21 s instead of < 15 s
 # (tests/services/test_runner_scale.py). `fragcat --help` loads none of it either way.
 if TYPE_CHECKING:  # annotations only
+    import trimesh
+
     from fragmodel.geometry import Fragment as ScienceFragment
-    from fragmodel.geometry import LoadedMesh
+    from fragmodel.geometry import LoadedMesh, MassProperties
 
 MESH_MEDIA_TYPES = {"stl": "model/stl", "obj": "model/obj", "ply": "application/ply"}
 SORTABLE = ("id", "name", "mass_kg", "characteristic_length_m", "created_at", "density_kg_m3")
@@ -68,7 +71,7 @@ class MassPropertiesInput:
     notes: str | None = None
 
 
-def _check_tags(tags) -> list[str]:
+def _check_tags(tags: Iterable[str]) -> list[str]:
     out = sorted({t.strip() for t in tags if t and t.strip()})
     for t in out:
         if not _TAG_RE.match(t):
@@ -104,7 +107,7 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str) -> LoadedMesh:
             raise Invalid(str(exc).replace(str(path), filename or safe), field="mesh") from None
 
 
-def _aspect_ratios(mesh) -> tuple[float | None, float | None]:
+def _aspect_ratios(mesh: trimesh.Trimesh) -> tuple[float | None, float | None]:
     """Length/width and length/thickness of the minimum-volume box (fragmodel.geometry)."""
 
     from fragmodel.geometry.mass import min_volume_bounding_box
@@ -115,7 +118,7 @@ def _aspect_ratios(mesh) -> tuple[float | None, float | None]:
     return float(ext[0] / ext[1]), float(ext[0] / ext[2])
 
 
-def _columns_from_mass(mp) -> dict:
+def _columns_from_mass(mp: MassProperties) -> dict[str, Any]:
     moments = np.asarray(mp.principal_moments_kg_m2, dtype=float)
     return {
         "mass_kg": mp.mass_kg,
