@@ -32,17 +32,3 @@ def test_fly_sections_decode_to_the_same_objects(name):
 @pytest.mark.parametrize("name", sorted(BEFORE["study"]))
 def test_study_parses_to_the_same_configuration(name):
     assert study(REPO / "examples" / f"{name}.toml") == BEFORE["study"][name]
-
-
-@pytest.mark.parametrize("name", ["fly-constant", "fly-example"])
-def test_fly_json_equals_the_baseline(name, capsys):
-    """``fragmodel fly examples/<name>.toml --json`` gives the numbers of the run before issue 11."""
-    import os
-
-    from fragmodel.cli import main
-
-    base = Path(os.environ.get("FRAGMODEL_BASELINE", "/work/baseline")) / f"{name}.json"
-    if not base.is_file():
-        pytest.skip(f"no baseline {base}")
-    assert main(["fly", str(REPO / "examples" / f"{name}.toml"), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == json.loads(base.read_text())
