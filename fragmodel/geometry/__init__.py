@@ -38,7 +38,7 @@ from .mass import (
     min_volume_bounding_box,
     principal_axes,
 )
-from .mesh import SUPPORTED_EXTENSIONS, LoadedMesh, MeshError, load_mesh, validate_mesh
+from .mesh import SUPPORTED_EXTENSIONS, LoadedMesh, MeshError, load_mesh, load_mesh_data, validate_mesh
 from .shapes import synthetic_fragment
 from .tolerances import DEFAULT_TOLERANCES, GeometryTolerances
 
@@ -46,6 +46,7 @@ __all__ = [
     "MeshError",
     "LoadedMesh",
     "load_mesh",
+    "load_mesh_data",
     "validate_mesh",
     "SUPPORTED_EXTENSIONS",
     "MassProperties",

@@ -21,11 +21,13 @@ accepted and its mass properties are those of the signed volume).
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import trimesh
@@ -61,11 +63,10 @@ class LoadedMesh:
     source: str = ""
 
 
-def _read_trimesh(path: Path, ext: str) -> trimesh.Trimesh:
-    """Read ``path`` with trimesh and return one Trimesh, or raise MeshError."""
-    src = str(path)
+def _read_trimesh(fh: BinaryIO, ext: str, src: str) -> trimesh.Trimesh:
+    """Read an open binary file with trimesh and return one Trimesh, or raise MeshError."""
     try:
-        with open(path, "rb") as fh, warnings.catch_warnings():
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # parsers warn on odd bytes; we report our own error
             loaded = trimesh.load(fh, file_type=ext, process=False)
     except MeshError:
@@ -281,7 +282,43 @@ def load_mesh(
         )
     if p.stat().st_size == 0:
         raise MeshError(f"{src}: empty file")
-    raw = _read_trimesh(p, ext)
+    with open(p, "rb") as fh:
+        raw = _read_trimesh(fh, ext, src)
+    return _loaded(raw, src, ext, factor, length_unit, tolerances)
+
+
+def load_mesh_data(
+    data: bytes,
+    name: str,
+    length_unit: str,
+    *,
+    tolerances: GeometryTolerances = DEFAULT_TOLERANCES,
+) -> LoadedMesh:
+    """:func:`load_mesh` for a mesh held in memory (an upload): ``name`` is its file name, which
+    gives the format by its extension and names the mesh in every message; nothing is written
+    to disk. Same checks, repairs and errors as :func:`load_mesh`."""
+    src = str(name)
+    try:
+        factor = length_factor(length_unit)
+    except ValueError:
+        raise MeshError(
+            f"{src}: unknown length unit {length_unit!r}; use one of {', '.join(LENGTH_UNITS)}"
+        ) from None
+    ext = Path(src).suffix.lower().lstrip(".")
+    if ext not in SUPPORTED_EXTENSIONS:
+        raise MeshError(
+            f"{src}: unsupported mesh format {Path(src).suffix or '(no extension)'!r}; "
+            f"use one of {', '.join('.' + e for e in SUPPORTED_EXTENSIONS)}"
+        )
+    if not data:
+        raise MeshError(f"{src}: empty file")
+    raw = _read_trimesh(io.BytesIO(data), ext, src)
+    return _loaded(raw, src, ext, factor, length_unit, tolerances)
+
+
+def _loaded(raw: trimesh.Trimesh, src: str, ext: str, factor: float, length_unit: str,
+            tolerances: GeometryTolerances) -> LoadedMesh:
+    """The checks after reading, shared by :func:`load_mesh` and :func:`load_mesh_data`."""
     vertices = np.asarray(raw.vertices, dtype=float)
     bad = ~np.isfinite(vertices).all(axis=1) if vertices.ndim == 2 else np.array([True])
     if bad.any():

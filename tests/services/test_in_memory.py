@@ -1,8 +1,8 @@
 """Data in memory stays in memory: the ensemble figures, the member exports (CSV, Parquet) and the
-aero database's CSV import and export make no temporary file or directory in the service (the
-fragmodel writers and readers take file-like objects and bytes). Only the mesh upload still goes
-through a file (``fragmodel.geometry.load_mesh`` reads a path), and the blob store writes its own
-files atomically; neither is exercised here after the setup."""
+aero database's CSV import and export, and a mesh upload make no temporary file or directory in
+the service (the fragmodel writers and readers take file-like objects and bytes;
+``fragmodel.geometry.load_mesh_data`` reads a mesh from memory). The blob store writes its own
+files atomically (``mkstemp`` beside the target), which is not refused here."""
 
 from __future__ import annotations
 
@@ -126,3 +126,23 @@ def test_a_table_csv_is_imported_and_exported_in_memory(client, fragment, no_tem
     assert r.status_code == 422, r.text
     err = r.json()["error"]
     assert err["field"] == "file" and err["message"].startswith("bad-upload.csv, line "), err
+
+
+def test_a_mesh_upload_is_read_in_memory_and_a_bad_one_named(client, no_temporary_files):
+    from tests.services.meshes import box_stl
+
+    r = client.post(
+        "/fragments",
+        files={"mesh": ("in-memory-box.stl", box_stl((0.021, 0.014, 0.009)), "model/stl")},
+        data={"length_unit": "m", "density_kg_m3": "7800", "name": "in-memory-box"},
+    )
+    assert r.status_code in (200, 201), r.text
+    assert abs(r.json()["mass_kg"] - 7800 * 0.021 * 0.014 * 0.009) < 1e-9
+    r = client.post(
+        "/fragments",
+        files={"mesh": ("garbage-upload.stl", b"solid x\nnot a facet\n", "model/stl")},
+        data={"length_unit": "m", "density_kg_m3": "7800", "name": "garbage"},
+    )
+    assert r.status_code == 422, r.text
+    err = r.json()["error"]
+    assert err["field"] == "mesh" and err["message"].startswith("garbage-upload.stl: "), err

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,22 +88,16 @@ def load_mesh_bytes(data: bytes, filename: str, length_unit: str) -> LoadedMesh:
     """Validate a mesh given as bytes with ``fragmodel.geometry.load_mesh``.
 
     Returns the ``LoadedMesh``; a refused mesh raises :class:`Invalid` with the geometry package's
-    message, naming the uploaded file (not the temporary path).
+    message, naming the uploaded file.
     """
 
-    from fragmodel.geometry import MeshError, load_mesh
+    from fragmodel.geometry import MeshError, load_mesh_data
 
     safe = _safe_filename(filename)
-    # The one temporary file left in the service: fragmodel.geometry.load_mesh reads a path and
-    # takes the format (STL, OBJ, PLY) from its extension; the upload goes through a file until
-    # it takes bytes and a file type.
-    with tempfile.TemporaryDirectory(prefix="fragcat-mesh-") as tmp:
-        path = Path(tmp) / safe
-        path.write_bytes(data)
-        try:
-            return load_mesh(path, length_unit)
-        except MeshError as exc:
-            raise Invalid(str(exc).replace(str(path), filename or safe), field="mesh") from None
+    try:  # from memory: nothing of the upload is written to disk
+        return load_mesh_data(data, filename or safe, length_unit)
+    except MeshError as exc:
+        raise Invalid(str(exc), field="mesh") from None
 
 
 def _aspect_ratios(mesh: trimesh.Trimesh) -> tuple[float | None, float | None]:
