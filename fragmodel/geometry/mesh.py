@@ -235,6 +235,26 @@ def validate_mesh(
     return m, repairs
 
 
+def _length_factor(src: str, length_unit: str) -> float:
+    try:
+        return length_factor(length_unit)
+    except ValueError:
+        raise MeshError(
+            f"{src}: unknown length unit {length_unit!r}; use one of {', '.join(LENGTH_UNITS)}"
+        ) from None
+
+
+def _extension(src: str, suffix: str) -> str:
+    """The format from a file name's suffix, or MeshError naming the supported ones."""
+    ext = suffix.lower().lstrip(".")
+    if ext not in SUPPORTED_EXTENSIONS:
+        raise MeshError(
+            f"{src}: unsupported mesh format {suffix or '(no extension)'!r}; "
+            f"use one of {', '.join('.' + e for e in SUPPORTED_EXTENSIONS)}"
+        )
+    return ext
+
+
 def load_mesh(
     path: str | os.PathLike,
     length_unit: str,
@@ -263,23 +283,13 @@ def load_mesh(
         refused mesh (see the module docstring); the message names the file.
     """
     src = str(path)
-    try:
-        factor = length_factor(length_unit)
-    except ValueError:
-        raise MeshError(
-            f"{src}: unknown length unit {length_unit!r}; use one of {', '.join(LENGTH_UNITS)}"
-        ) from None
+    factor = _length_factor(src, length_unit)
     p = Path(path)
     if not p.exists():
         raise MeshError(f"{src}: file not found")
     if p.is_dir():
         raise MeshError(f"{src}: is a directory, not a mesh file")
-    ext = p.suffix.lower().lstrip(".")
-    if ext not in SUPPORTED_EXTENSIONS:
-        raise MeshError(
-            f"{src}: unsupported mesh format {p.suffix or '(no extension)'!r}; "
-            f"use one of {', '.join('.' + e for e in SUPPORTED_EXTENSIONS)}"
-        )
+    ext = _extension(src, p.suffix)
     if p.stat().st_size == 0:
         raise MeshError(f"{src}: empty file")
     with open(p, "rb") as fh:
@@ -298,18 +308,8 @@ def load_mesh_data(
     gives the format by its extension and names the mesh in every message; nothing is written
     to disk. Same checks, repairs and errors as :func:`load_mesh`."""
     src = str(name)
-    try:
-        factor = length_factor(length_unit)
-    except ValueError:
-        raise MeshError(
-            f"{src}: unknown length unit {length_unit!r}; use one of {', '.join(LENGTH_UNITS)}"
-        ) from None
-    ext = Path(src).suffix.lower().lstrip(".")
-    if ext not in SUPPORTED_EXTENSIONS:
-        raise MeshError(
-            f"{src}: unsupported mesh format {Path(src).suffix or '(no extension)'!r}; "
-            f"use one of {', '.join('.' + e for e in SUPPORTED_EXTENSIONS)}"
-        )
+    factor = _length_factor(src, length_unit)
+    ext = _extension(src, Path(src).suffix)
     if not data:
         raise MeshError(f"{src}: empty file")
     raw = _read_trimesh(io.BytesIO(data), ext, src)
