@@ -36,6 +36,14 @@ class OrientationPublic(BaseModel):
     )
     error: str | None = None
     log_tail: str | None = None
+    reused_from_database: int | None = Field(
+        None,
+        description="the run was not repeated: its result is this earlier database's run with the same "
+        "plan, Mach number and grid node (it stays here if that database is deleted)",
+    )
+    computed_in_database: int | None = Field(
+        None, description="the database whose job ran the solver (differs when reused in a chain)"
+    )
     log_url: str | None = None
     history_url: str | None = None
 
@@ -47,6 +55,10 @@ class OrientationsPublic(BaseModel):
         description="full (every grid node by CFD) or corrected (K directions + corrected surrogate)"
     )
     mesh: dict | None = Field(None, description="the volume mesh: cells, points, settings")
+    reused: int = Field(0, description="runs taken from earlier databases with the same plan, not re-run")
+    mesh_reused_from_database: int | None = Field(
+        None, description="the earlier database whose mesh was reused (no meshing job ran)"
+    )
     correction: dict | None = Field(
         None, description="per Mach: the fitted correction and its held-out errors"
     )
@@ -89,6 +101,8 @@ def list_orientations(
         count=len(items),
         mode=row.parameters.get("cfd", {}).get("mode", "full"),
         mesh=row.parameters.get("cfd", {}).get("mesh"),
+        reused=row.parameters.get("cfd", {}).get("reused", 0),
+        mesh_reused_from_database=row.parameters.get("cfd", {}).get("mesh_reused_from_database"),
         correction=correction,
     )
 

@@ -35,7 +35,7 @@ from sqlalchemy import select
 
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.blobs.store import BlobStore
-from services.catalog.db import add_unless_hashed
+from services.catalog.db import add_unless_hashed, utcnow
 from services.catalog.errors import Invalid
 from services.catalog.fragments import service as fragments
 from services.catalog.fragments.models import Fragment
@@ -193,14 +193,198 @@ def create_cfd(
     row, created = add_unless_hashed(session, row, AeroDatabase)
     if not created:
         return row, False, []
+    follow = _complete_from_earlier(session=session, blobs=blobs, row=row)
+    if follow is not None:
+        return row, True, follow
     job_id, _ = jobs.enqueue(
         session=session,
         kind="cfd_mesh",
-        input_hash=input_hash("aero/openfoam/mesh", {"database": digest}),
+        input_hash=mesh_input_hash(digest),
         payload={},
         aero_database_id=row.id,
     )
     return row, True, [job_id]
+
+
+# ------------------------------------------------------------------------------ completion
+
+
+def completion_key(fragment_hash: str, plan_dict: dict) -> str:
+    """What two flow-solver databases must share for one to reuse the other's mesh and runs.
+
+    The fragment and the whole plan (Mach list, grid step, symmetry planes, reference area and
+    length, moment centre, the parsed mesh and solver options): everything but
+    ``options.directions``, which only chooses which of the plan's ``(Mach, node)`` runs are done.
+    Hashed like an input hash (canonical JSON, floats normalised), so a stored plan compares
+    equal to a fresh one however its JSON round trip spelled the numbers."""
+    return input_hash("aero/openfoam/completion", {"fragment": fragment_hash, "plan": plan_dict})
+
+
+def mesh_input_hash(database_hash: str) -> str:
+    """The input hash of one database's mesh job."""
+    return input_hash("aero/openfoam/mesh", {"database": database_hash})
+
+
+def orientation_input_hash(database_hash: str, index: int) -> str:
+    """The input hash of one database's orientation job (one per database and index)."""
+    return input_hash("aero/openfoam/orientation", {"database": database_hash, "index": index})
+
+
+def earlier_databases(*, session, db: AeroDatabase) -> list[AeroDatabase]:
+    """The other flow-solver databases of ``db``'s fragment whose plan matches (see
+    :func:`completion_key`), oldest first; whatever their status (a failed or unfinished
+    database's finished runs are as good as a ready one's)."""
+    fragment = session.get_one(Fragment, db.fragment_id)
+    key = completion_key(fragment.input_hash, db.parameters["plan"])
+    rows = session.scalars(
+        select(AeroDatabase)
+        .where(
+            AeroDatabase.fragment_id == db.fragment_id,
+            AeroDatabase.method == METHOD,
+            AeroDatabase.id != db.id,
+        )
+        .order_by(AeroDatabase.id)
+    )
+    return [
+        r for r in rows if completion_key(fragment.input_hash, (r.parameters or {}).get("plan") or {}) == key
+    ]
+
+
+def mesh_donor(donors: list[AeroDatabase]) -> AeroDatabase | None:
+    """The first of ``donors`` with a stored mesh (the same plan gives the same mesh: the mesh
+    settings and the reference length are part of it)."""
+    return next((d for d in donors if ((d.parameters or {}).get("cfd") or {}).get("mesh_sha256")), None)
+
+
+def reusable_runs(
+    *, session, blobs: BlobStore, donors: list[AeroDatabase], wanted
+) -> dict[tuple[int, int], dict]:
+    """The successful finished runs of ``donors`` at the ``(mach_index, node)`` pairs ``wanted``:
+    ``{(mach_index, node): {"result_sha256", "reused_from_database", "reused_from_job",
+    "computed_in_database"}}`` (the oldest donor's run when several have one). Failed runs are
+    left out (the new database retries them); runs still queued or running are not waited for."""
+    wanted = set(wanted)
+    if not donors or not wanted:
+        return {}
+    order = {d.id: i for i, d in enumerate(donors)}
+    rows = session.execute(
+        select(Job.id, Job.aero_database_id, Job.payload, Job.result_sha256).where(
+            Job.aero_database_id.in_(list(order)),
+            Job.kind == "cfd_orientation",
+            Job.status == "done",
+            Job.result_sha256.is_not(None),
+        )
+    ).all()
+    found: dict[tuple[int, int], dict] = {}
+    from services.catalog.blobs.store import BlobNotFound
+
+    for job_id, db_id, payload, sha in sorted(rows, key=lambda r: (order[r[1]], r[0])):
+        payload = payload or {}
+        key = (int(payload.get("mach_index", -1)), int(payload.get("node", -1)))
+        if key not in wanted or key in found:
+            continue
+        try:
+            record = json.loads(blobs.get(sha))
+        except (BlobNotFound, ValueError):
+            continue  # an unreadable result is not reused: the run is done again
+        if record.get("failed"):
+            continue
+        found[key] = {
+            "result_sha256": sha,
+            "reused_from_database": db_id,
+            "reused_from_job": job_id,
+            "computed_in_database": payload.get("computed_in_database", db_id),
+        }
+    return found
+
+
+def record_reused_run(*, session, db: AeroDatabase, payload: dict, reuse: dict) -> Job:
+    """A finished orientation job of ``db`` whose result is an earlier database's run (the same
+    result blob: content-addressed, and blobs are never deleted, so deleting the earlier database
+    leaves this row and its blobs intact)."""
+    now = utcnow()
+    job = Job(
+        kind="cfd_orientation",
+        input_hash=orientation_input_hash(db.input_hash, payload["index"]),
+        payload={**payload, **{k: v for k, v in reuse.items() if k != "result_sha256"}},
+        status="done",
+        attempts=0,
+        aero_database_id=db.id,
+        result_sha256=reuse["result_sha256"],
+        started_at=now,
+        finished_at=now,
+    )
+    session.add(job)
+    return job
+
+
+def enqueue_orientations(*, session, db: AeroDatabase) -> list[int]:
+    """Fan-out: one ``cfd_orientation`` job per run of ``db`` not yet recorded (a reused run
+    already has its done job under the same input hash); the ids created."""
+    follow = []
+    for p in orientation_jobs(db):
+        job_id, created = jobs.enqueue(
+            session=session,
+            kind="cfd_orientation",
+            input_hash=orientation_input_hash(db.input_hash, p["index"]),
+            payload=p,
+            aero_database_id=db.id,
+        )
+        if created:
+            follow.append(job_id)
+    return follow
+
+
+def _complete_from_earlier(*, session, blobs: BlobStore, row: AeroDatabase) -> list[int] | None:
+    """Reuse what earlier databases with the same plan did: their mesh and every successful run
+    at one of ``row``'s ``(Mach, node)`` pairs. Records the reuse (``parameters["cfd"]`` and the
+    reused jobs' payloads) and returns the jobs to submit, or None when no mesh is reused (the
+    caller queues the mesh job as usual; the reused runs are already counted)."""
+    donors = earlier_databases(session=session, db=row)
+    if not donors:
+        return None
+    wanted = {(p["mach_index"], p["node"]): p for p in orientation_jobs(row)}
+    reused = reusable_runs(session=session, blobs=blobs, donors=donors, wanted=wanted)
+    for key, reuse in reused.items():
+        record_reused_run(session=session, db=row, payload=wanted[key], reuse=reuse)
+    mesh_from = mesh_donor(donors)
+    params = dict(row.parameters)
+    cfd = dict(params["cfd"])
+    cfd["reused"] = len(reused)
+    cfd["reused_from_databases"] = sorted({r["reused_from_database"] for r in reused.values()})
+    if mesh_from is not None:
+        donor = mesh_from.parameters["cfd"]
+        cfd.update(
+            mesh_sha256=donor["mesh_sha256"], mesh=donor.get("mesh"), mesh_reused_from_database=mesh_from.id
+        )
+        # a done mesh job referencing the blob, as a database that meshed has (nothing to run)
+        now = utcnow()
+        session.add(
+            Job(
+                kind="cfd_mesh",
+                input_hash=mesh_input_hash(row.input_hash),
+                payload={"reused_from_database": mesh_from.id},
+                status="done",
+                attempts=0,
+                aero_database_id=row.id,
+                result_sha256=donor["mesh_sha256"],
+                started_at=now,
+                finished_at=now,
+            )
+        )
+    params["cfd"] = cfd
+    row.parameters = params
+    row.chunks_done = len(reused)
+    session.flush()
+    if row.chunks_done == row.chunks_total:  # nothing left to run: assemble at once
+        from services.catalog.aero.handlers import _enqueue_assemble
+
+        row.status = "running"
+        return _enqueue_assemble(session, row)
+    if mesh_from is None:
+        return None
+    row.status = "running"
+    return enqueue_orientations(session=session, db=row)
 
 
 def orientation_jobs(db: AeroDatabase) -> list[dict]:
@@ -239,6 +423,9 @@ def orientations(*, session, blobs: BlobStore, db: AeroDatabase) -> list[dict]:
             "status": "pending" if job is None else job.status,
             "attempts": 0 if job is None else job.attempts,
         }
+        if job is not None and (job.payload or {}).get("reused_from_database") is not None:
+            item["reused_from_database"] = job.payload["reused_from_database"]
+            item["computed_in_database"] = job.payload.get("computed_in_database")
         if job is not None and job.result_sha256:
             result = json.loads(blobs.get(job.result_sha256))
             item.update(result)

@@ -187,7 +187,9 @@ def _require_openfoam() -> None:
 
 
 def run_cfd_mesh(ctx: JobContext) -> list[int]:
-    """Mesh the fragment once, store the polyMesh archive, enqueue one job per orientation."""
+    """Mesh the fragment once (or take the mesh of a database with the same plan that has one by
+    now), store the polyMesh archive, enqueue one job per orientation not reused from an earlier
+    database (:func:`services.catalog.aero.cfd.create_cfd`)."""
     import tempfile
     from pathlib import Path
 
@@ -198,34 +200,35 @@ def run_cfd_mesh(ctx: JobContext) -> list[int]:
 
     _require_openfoam()
     db, science = _science_of(ctx)
-    plan = TablePlan.from_dict(db.parameters["plan"])
-    body, _com, _length, _info = resolve_body(science)
-    settings = OpenFOAMOptions.from_dict(plan.options).mesh_settings()
-    # A directory on purpose: the external flow solver (OpenFOAM's blockMesh/snappyHexMesh)
-    # works in a case directory of files; only its archive (bytes) leaves it.
-    with tempfile.TemporaryDirectory(prefix="fragcat-cfd-mesh-") as tmp:
-        archive = mesh_fragment(body, plan.reference_length_m, settings, Path(tmp))
+    with ctx.sessions() as session:  # meshed meanwhile by a database with the same plan?
+        donor = cfd.mesh_donor(cfd.earlier_databases(session=session, db=db))
+        reused = None if donor is None else (donor.id, dict(donor.parameters["cfd"]))
+    mesh: dict
+    if reused is None:
+        plan = TablePlan.from_dict(db.parameters["plan"])
+        body, _com, _length, _info = resolve_body(science)
+        settings = OpenFOAMOptions.from_dict(plan.options).mesh_settings()
+        # A directory on purpose: the external flow solver (OpenFOAM's blockMesh/snappyHexMesh)
+        # works in a case directory of files; only its archive (bytes) leaves it.
+        with tempfile.TemporaryDirectory(prefix="fragcat-cfd-mesh-") as tmp:
+            archive = mesh_fragment(body, plan.reference_length_m, settings, Path(tmp))
+        mesh = {"mesh": mesh_info(archive)}
+    else:
+        mesh = {"mesh": reused[1].get("mesh"), "mesh_reused_from_database": reused[0]}
     follow = []
     with ctx.sessions.begin() as session:
         db = _locked_database(session, ctx.database)
-        sha = ctx.blobs.put(session=session, data=archive, media_type=cfd.MESH_MEDIA_TYPE)
+        if reused is None:
+            sha = ctx.blobs.put(session=session, data=archive, media_type=cfd.MESH_MEDIA_TYPE)
+        else:
+            sha = reused[1]["mesh_sha256"]
         ctx.finish(session, result_sha256=sha)
         params = dict(db.parameters)
-        params["cfd"] = {**params["cfd"], "mesh_sha256": sha, "mesh": mesh_info(archive)}
+        params["cfd"] = {**params["cfd"], "mesh_sha256": sha, **mesh}
         db.parameters = params
         db.status = "running"
-        for p in cfd.orientation_jobs(db):
-            job_id, created = jobs.enqueue(
-                session=session,
-                kind="cfd_orientation",
-                input_hash=input_hash(
-                    "aero/openfoam/orientation", {"database": db.input_hash, "index": p["index"]}
-                ),
-                payload=p,
-                aero_database_id=db.id,
-            )
-            if created:
-                follow.append(job_id)
+        # runs reused from earlier databases at creation already have their done jobs (and count)
+        follow += cfd.enqueue_orientations(session=session, db=db)
     return follow
 
 
@@ -249,8 +252,17 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
             raise ValueError(f"aero database {ctx.aero_database_id} no longer exists")
         plan = TablePlan.from_dict(db.parameters["plan"])
         mesh_sha = db.parameters["cfd"]["mesh_sha256"]
+        p = ctx.payload
+        # another database with the same plan may have finished this run while this job waited
+        late = cfd.reusable_runs(
+            session=session,
+            blobs=ctx.blobs,
+            donors=cfd.earlier_databases(session=session, db=db),
+            wanted={(p["mach_index"], p["node"])},
+        )
+    if late:
+        return _finish_reused(ctx, next(iter(late.values())))
     archive = ctx.blobs.get(mesh_sha)
-    p = ctx.payload
     mach = plan.compute_mach[p["mach_index"]]
     a, b = (math.degrees(float(x)) for x in alpha_beta_from_direction(plan.directions()[p["node"]]))
     solver = OpenFOAMOptions.from_dict(plan.options).solver_settings()
@@ -303,6 +315,30 @@ def run_cfd_orientation(ctx: JobContext) -> list[int]:
             session=session, data=json.dumps(record).encode(), media_type=cfd.RESULT_MEDIA_TYPE
         )
         ctx.finish(session, result_sha256=sha)
+        db.chunks_done = db.chunks_done + 1
+        session.flush()
+        if db.chunks_done == db.chunks_total:
+            follow += _enqueue_assemble(session, db)
+    return follow
+
+
+def _finish_reused(ctx: JobContext, reuse: dict) -> list[int]:
+    """Finish an orientation job with another database's result for the same run (recorded in
+    the job's payload and ``parameters["cfd"]["reused"]``, counted as done like a run)."""
+    follow = []
+    with ctx.sessions.begin() as session:
+        db = _locked_database(session, ctx.database)
+        job = session.get_one(Job, ctx.job_id)
+        job.payload = {**(job.payload or {}), **{k: v for k, v in reuse.items() if k != "result_sha256"}}
+        ctx.finish(session, result_sha256=reuse["result_sha256"])
+        params = dict(db.parameters)
+        c = dict(params["cfd"])
+        c["reused"] = int(c.get("reused", 0)) + 1
+        c["reused_from_databases"] = sorted(
+            set(c.get("reused_from_databases", [])) | {reuse["reused_from_database"]}
+        )
+        params["cfd"] = c
+        db.parameters = params
         db.chunks_done = db.chunks_done + 1
         session.flush()
         if db.chunks_done == db.chunks_total:
