@@ -3,8 +3,9 @@
 The scalar kernel (:func:`fragmodel.flight.kernels.run_batch`) integrates one member at a time;
 each derivative waits on the one before (two atan2, a sqrt, the table's cell index chain, the
 corner reads), so the core has little to overlap. Here ``K`` members ("lanes") advance together:
-the state is a ``(13, K)`` array, and every RK4 stage is a few branch-free loops over the lanes
-that LLVM turns into AVX2/AVX-512 code (gathers for the table corners). The two atan2 per
+the state is a ``(13, KS)`` array stored flat (row ``c`` of lane ``l`` at ``c * KS + l``, ``KS`` a
+compile-time constant), and every RK4 stage is a few branch-free loops over the lanes that LLVM
+turns into AVX2/AVX-512 code. The two atan2 per
 derivative are :func:`fragmodel.aero.interp.atan2`, arithmetic and selects only, so their loop
 vectorises too (libm's atan2, an opaque call, was half of this kernel's time); the standard
 atmosphere's exp/pow stay scalar libm calls in a loop of their own.
@@ -35,7 +36,9 @@ points as the scalar kernel's.
 Vectorisation needs LLVM to know that the arrays do not overlap (a gather from the table next to a
 store cannot be checked at run time). Numba has the switch (``Flags.noalias``, used by its parfor
 gufuncs) but no decorator option for it; :func:`_enable_noalias_option` adds the option mapping to
-numba's CPU target options. If that is impossible (another numba version), the kernel compiles
+numba's CPU target options; within one array, rows a constant ``KS`` apart are what lets LLVM
+prove that a loop touching many rows has no overlap (see ``KS``). If the option is impossible
+(another numba version), the kernel compiles
 without it: still correct, slower; ``NOALIAS`` says which, and ``tests/flight/test_lanes.py``'s
 speed-ratio test fails when the lanes are not at least 2x the scalar kernel.
 """
@@ -69,9 +72,18 @@ from fragmodel.flight.state import (
     STOP_MAX_STEPS,
 )
 
-__all__ = ["DEFAULT_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
+__all__ = ["DEFAULT_LANES", "MAX_LANES", "NOALIAS", "lane_support", "pad_table", "run_lanes"]
 
 DEFAULT_LANES = 32  # chosen by bench/bench_lanes.py --lanes-sweep (docs/benchmarks.md, issue 13)
+# Every lane array is a flat (rows * KS) array, row r of lane l at r * KS + l, with the row stride
+# KS a compile-time constant: LLVM then sees rows a constant distance apart and vectorises a loop
+# that touches many rows of one array (with a 2-D array's run-time row stride it needs an overlap
+# check per pair of rows and gives up beyond its threshold: the merged table loop stayed scalar),
+# and every row address is a base register plus a constant. KS = 32 = DEFAULT_LANES (64, flown in
+# 64 lanes, was no faster: docs/benchmarks.md). A request for more lanes than KS flies in KS lanes;
+# the results do not depend on the lane count.
+KS = 32
+MAX_LANES = KS
 
 
 def _enable_noalias_option() -> bool:
@@ -95,21 +107,22 @@ if NOALIAS:
     _LANE_LEAF["noalias"] = True
 _DRIVER = dict(cache=True, nogil=True, error_model="numpy")
 
-# Rows of the per-lane parameter array P (NPAR, K).
+# Rows of the per-lane parameter array P (NPAR * KS, flat like every lane array).
 P_INV_M, P_AREA, P_LEN = 0, 1, 2
 P_I = 3  # 9 rows, inertia row-major
 P_II = 12  # 9 rows, inverse inertia row-major
 NPAR = 21
 
-# Rows of the float scratch array S (NS, K) written by one derivative evaluation.
+# Rows of the float scratch array S (NS * KS) written by one derivative evaluation.
 S_UX, S_UY, S_UZ, S_SPEED = 0, 1, 2, 3
 S_C = 4  # 9 rows, rotation matrix body -> inertial, row-major
 S_DX, S_DY, S_DZ = 13, 14, 15
 S_RHO, S_A, S_ALPHA, S_BETA = 16, 17, 18, 19
 S_W00, S_W10, S_W01, S_W11, S_TM = 20, 21, 22, 23, 24
 S_MACH = 25
-NS = 26
-# Rows of the integer scratch array IS (NIS, K).
+S_MLO, S_MHI = 26, 27  # the lanes' Mach interval ends, mach_grid[im] and mach_grid[im + 1]
+NS = 28
+# Rows of the integer scratch array IS (NIS * KS).
 IS_BASE, IS_IM, IS_CLAMP = 0, 1, 2
 NIS = 3
 
@@ -151,17 +164,17 @@ def _lane_front(Y, S, w, env):
     wy = env[K.ENV_WY]
     wz = env[K.ENV_WZ]
     for l in range(w):
-        qw = Y[IQW, l]
-        qx = Y[IQX, l]
-        qy = Y[IQY, l]
-        qz = Y[IQZ, l]
-        ux = Y[IVX, l] - wx
-        uy = Y[IVY, l] - wy
-        uz = Y[IVZ, l] - wz
-        S[S_UX, l] = ux
-        S[S_UY, l] = uy
-        S[S_UZ, l] = uz
-        S[S_SPEED, l] = math.sqrt(ux * ux + uy * uy + uz * uz)
+        qw = Y[IQW * KS + l]
+        qx = Y[IQX * KS + l]
+        qy = Y[IQY * KS + l]
+        qz = Y[IQZ * KS + l]
+        ux = Y[IVX * KS + l] - wx
+        uy = Y[IVY * KS + l] - wy
+        uz = Y[IVZ * KS + l] - wz
+        S[S_UX * KS + l] = ux
+        S[S_UY * KS + l] = uy
+        S[S_UZ * KS + l] = uz
+        S[S_SPEED * KS + l] = math.sqrt(ux * ux + uy * uy + uz * uz)
         s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
         c00 = 1.0 - s * (qy * qy + qz * qz)
         c01 = s * (qx * qy - qw * qz)
@@ -172,56 +185,91 @@ def _lane_front(Y, S, w, env):
         c20 = s * (qx * qz - qw * qy)
         c21 = s * (qy * qz + qw * qx)
         c22 = 1.0 - s * (qx * qx + qy * qy)
-        S[S_C + 0, l] = c00
-        S[S_C + 1, l] = c01
-        S[S_C + 2, l] = c02
-        S[S_C + 3, l] = c10
-        S[S_C + 4, l] = c11
-        S[S_C + 5, l] = c12
-        S[S_C + 6, l] = c20
-        S[S_C + 7, l] = c21
-        S[S_C + 8, l] = c22
-        S[S_DX, l] = c00 * ux + c10 * uy + c20 * uz
-        S[S_DY, l] = c01 * ux + c11 * uy + c21 * uz
-        S[S_DZ, l] = c02 * ux + c12 * uy + c22 * uz
-
-
-@nb.njit(**_LANE_LEAF)
-def _lane_angles(S, w):
-    """Flow angles of every lane: the table lookup's branch-free atan2, so the loop vectorises."""
-    for l in range(w):
-        dx = S[S_DX, l]
-        dy = S[S_DY, l]
-        dz = S[S_DZ, l]
-        S[S_BETA, l] = atan2(dy, math.sqrt(dx * dx + dz * dz))
-        S[S_ALPHA, l] = atan2(dz, dx)
+        S[(S_C + 0) * KS + l] = c00
+        S[(S_C + 1) * KS + l] = c01
+        S[(S_C + 2) * KS + l] = c02
+        S[(S_C + 3) * KS + l] = c10
+        S[(S_C + 4) * KS + l] = c11
+        S[(S_C + 5) * KS + l] = c12
+        S[(S_C + 6) * KS + l] = c20
+        S[(S_C + 7) * KS + l] = c21
+        S[(S_C + 8) * KS + l] = c22
+        S[S_DX * KS + l] = c00 * ux + c10 * uy + c20 * uz
+        S[S_DY * KS + l] = c01 * ux + c11 * uy + c21 * uz
+        S[S_DZ * KS + l] = c02 * ux + c12 * uy + c22 * uz
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_atmosphere(Y, S, w, env, atm_params, atm_layers):
     start_alt = env[K.ENV_START_ALT]
     for l in range(w):
-        rho, a, _t, _p = K.atmosphere_state(atm_params, atm_layers, start_alt + Y[IZ, l])
-        S[S_RHO, l] = rho
-        S[S_A, l] = a
+        rho, a, _t, _p = K.atmosphere_state(atm_params, atm_layers, start_alt + Y[IZ * KS + l])
+        S[S_RHO * KS + l] = rho
+        S[S_A * KS + l] = a
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_fill(S, w, row, value):
     for l in range(w):
-        S[row, l] = value
+        S[row * KS + l] = value
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
-    """Cell index, bilinear weights and Mach interval of every lane (interp_coefficients' order)."""
+def _lane_table_front(Y, S, IS, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
+    """Everything of a table lookup up to the cell, in two loops over the lanes: relative wind,
+    speed, rotation matrix and body-axis direction; then the flow angles (the table lookup's
+    branch-free atan2), cell index and bilinear weights (interp_coefficients' order), Mach number,
+    the start of its interval (refined by :func:`_lane_mach`) and the clamp count. Formerly three
+    loops (front, angles, cell) and a separate clamp count: the angles stay in registers now
+    (measured: one loop for all of it was slower, its body too long for iterations to overlap)."""
+    wx = env[K.ENV_WX]
+    wy = env[K.ENV_WY]
+    wz = env[K.ENV_WZ]
     nm = mach_grid.shape[0]
     na = na1 - 1
     m0 = mach_grid[0]
+    m1 = mach_grid[1] if nm > 1 else m0
     mlast = mach_grid[nm - 1]
+    multi = nm > 1
     for l in range(w):
-        alpha = S[S_ALPHA, l]
-        beta = S[S_BETA, l]
+        qw = Y[IQW * KS + l]
+        qx = Y[IQX * KS + l]
+        qy = Y[IQY * KS + l]
+        qz = Y[IQZ * KS + l]
+        ux = Y[IVX * KS + l] - wx
+        uy = Y[IVY * KS + l] - wy
+        uz = Y[IVZ * KS + l] - wz
+        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+        S[S_SPEED * KS + l] = speed
+        s = 2.0 / (qw * qw + qx * qx + qy * qy + qz * qz)
+        c00 = 1.0 - s * (qy * qy + qz * qz)
+        c01 = s * (qx * qy - qw * qz)
+        c02 = s * (qx * qz + qw * qy)
+        c10 = s * (qx * qy + qw * qz)
+        c11 = 1.0 - s * (qx * qx + qz * qz)
+        c12 = s * (qy * qz - qw * qx)
+        c20 = s * (qx * qz - qw * qy)
+        c21 = s * (qy * qz + qw * qx)
+        c22 = 1.0 - s * (qx * qx + qy * qy)
+        S[(S_C + 0) * KS + l] = c00
+        S[(S_C + 1) * KS + l] = c01
+        S[(S_C + 2) * KS + l] = c02
+        S[(S_C + 3) * KS + l] = c10
+        S[(S_C + 4) * KS + l] = c11
+        S[(S_C + 5) * KS + l] = c12
+        S[(S_C + 6) * KS + l] = c20
+        S[(S_C + 7) * KS + l] = c21
+        S[(S_C + 8) * KS + l] = c22
+        S[S_DX * KS + l] = c00 * ux + c10 * uy + c20 * uz
+        S[S_DY * KS + l] = c01 * ux + c11 * uy + c21 * uz
+        S[S_DZ * KS + l] = c02 * ux + c12 * uy + c22 * uz
+    for l in range(w):
+        dx = S[S_DX * KS + l]
+        dy = S[S_DY * KS + l]
+        dz = S[S_DZ * KS + l]
+        speed = S[S_SPEED * KS + l]
+        beta = atan2(dy, math.sqrt(dx * dx + dz * dz))
+        alpha = atan2(dz, dx)
         fa = (alpha - alpha0) / dalpha
         ia = math.floor(fa)
         ta = fa - ia
@@ -234,65 +282,78 @@ def _lane_cell(S, IS, w, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc
         ib = min(max(ib, 0), nbeta - 2)
         tb = fb - ib
         tb = min(max(tb, 0.0), 1.0)
-        S[S_W00, l] = (1.0 - ta) * (1.0 - tb)
-        S[S_W10, l] = ta * (1.0 - tb)
-        S[S_W01, l] = (1.0 - ta) * tb
-        S[S_W11, l] = ta * tb
-        IS[IS_BASE, l] = (ia * nbeta + ib) * nc
-        mach = S[S_SPEED, l] / S[S_A, l]
-        S[S_MACH, l] = mach
-        clamped = 0
-        if nm > 1:
-            clamped = 1 if (mach < m0 or mach > mlast) else 0
-        IS[IS_CLAMP, l] = clamped
-        IS[IS_IM, l] = 0
-    if nm > 1:
-        # interval: im = #{j in 1..nm-2 : grid[j] < mach} (the scalar kernel's while loop)
-        for j in range(1, nm - 1):
-            g = mach_grid[j]
-            for l in range(w):
-                IS[IS_IM, l] += 1 if S[S_MACH, l] > g else 0
+        S[S_W00 * KS + l] = (1.0 - ta) * (1.0 - tb)
+        S[S_W10 * KS + l] = ta * (1.0 - tb)
+        S[S_W01 * KS + l] = (1.0 - ta) * tb
+        S[S_W11 * KS + l] = ta * tb
+        IS[IS_BASE * KS + l] = (ia * nbeta + ib) * nc
+        mach = speed / S[S_A * KS + l]
+        S[S_MACH * KS + l] = mach
+        clamped = multi & ((mach < m0) | (mach > mlast))
+        CL[l] += 1 if (clamped & (speed > 0.0)) else 0
+        IS[IS_IM * KS + l] = 0
+        S[S_MLO * KS + l] = m0
+        S[S_MHI * KS + l] = m1
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_mach(S, IS, w, mach_grid, na1, nbeta, nc):
+    """Mach interval and weight of every lane (tables with 2+ Mach values): im = #{j in 1..nm-2 :
+    grid[j] < mach} (the scalar kernel's while loop), the interval's ends carried along by selects
+    (no gather from the grid), then interp_coefficients' tm and clamping."""
+    nm = mach_grid.shape[0]
+    m0 = mach_grid[0]
+    mlast = mach_grid[nm - 1]
+    for j in range(1, nm - 1):
+        g = mach_grid[j]
+        gn = mach_grid[j + 1]
         for l in range(w):
-            mach = S[S_MACH, l]
-            im = IS[IS_IM, l]
-            tm = (mach - mach_grid[im]) / (mach_grid[im + 1] - mach_grid[im])
-            if mach <= m0:
-                im = 0
-                tm = 0.0
-            elif mach >= mlast:
-                im = nm - 2
-                tm = 1.0
-            IS[IS_IM, l] = im
-            S[S_TM, l] = tm
-            IS[IS_BASE, l] += im * (na1 * nbeta * nc)
+            above = S[S_MACH * KS + l] > g
+            IS[IS_IM * KS + l] += 1 if above else 0
+            S[S_MLO * KS + l] = g if above else S[S_MLO * KS + l]
+            S[S_MHI * KS + l] = gn if above else S[S_MHI * KS + l]
+    dm = na1 * nbeta * nc
+    for l in range(w):
+        mach = S[S_MACH * KS + l]
+        im = IS[IS_IM * KS + l]
+        lo = S[S_MLO * KS + l]
+        tm = (mach - lo) / (S[S_MHI * KS + l] - lo)
+        low = mach <= m0
+        high = mach >= mlast
+        im = 0 if low else (nm - 2 if high else im)
+        tm = 0.0 if low else (1.0 if high else tm)
+        S[S_TM * KS + l] = tm
+        IS[IS_BASE * KS + l] += im * dm
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_corners(IS, CC, CBASE, w, coefp, nm, na1, nbeta, nc):
-    """Per-lane cache of the current cell's corner values: CC[8 c + k, l] holds corner k
+    """Per-lane cache of the current cell's corner values: CC[(8 c + k) * KS + l] holds corner k
     (00, 10, 01, 11 at Mach level im, then at im + 1) of column c for the cell CBASE[l]. A lane
     reloads only when its cell changed (a small fraction of stages: the flow direction moves by
     a fraction of a degree per step)."""
-    da = nbeta * nc
-    db = nc
-    dm = na1 * nbeta * nc
+    # unsigned offsets: the table index needs no negative-index wrap-around code
+    da = np.uint64(nbeta * nc)
+    db = np.uint64(nc)
+    dm = np.uint64(na1 * nbeta * nc)
     for l in range(w):
-        b = IS[IS_BASE, l]
+        b = IS[IS_BASE * KS + l]
         if b == CBASE[l]:
             continue
         CBASE[l] = b
+        bu = np.uint64(b)
         for c in range(nc):
-            bc = b + c
-            CC[8 * c, l] = coefp[bc]
-            CC[8 * c + 1, l] = coefp[bc + da]
-            CC[8 * c + 2, l] = coefp[bc + db]
-            CC[8 * c + 3, l] = coefp[bc + da + db]
+            bc = bu + np.uint64(c)
+            CC[(8 * c) * KS + l] = coefp[bc]
+            CC[(8 * c + 1) * KS + l] = coefp[bc + da]
+            CC[(8 * c + 2) * KS + l] = coefp[bc + db]
+            CC[(8 * c + 3) * KS + l] = coefp[bc + da + db]
             if nm > 1:
                 bc += dm
-                CC[8 * c + 4, l] = coefp[bc]
-                CC[8 * c + 5, l] = coefp[bc + da]
-                CC[8 * c + 6, l] = coefp[bc + db]
-                CC[8 * c + 7, l] = coefp[bc + da + db]
+                CC[(8 * c + 4) * KS + l] = coefp[bc]
+                CC[(8 * c + 5) * KS + l] = coefp[bc + da]
+                CC[(8 * c + 6) * KS + l] = coefp[bc + db]
+                CC[(8 * c + 7) * KS + l] = coefp[bc + da + db]
 
 
 @nb.njit(**_LANE_LEAF)
@@ -303,19 +364,23 @@ def _lane_gather(S, CC, CB, w, nm, ncols):
         r = 8 * c
         if nm > 1:
             for l in range(w):
-                w00 = S[S_W00, l]
-                w10 = S[S_W10, l]
-                w01 = S[S_W01, l]
-                w11 = S[S_W11, l]
-                v = w00 * CC[r, l] + w10 * CC[r + 1, l] + w01 * CC[r + 2, l] + w11 * CC[r + 3, l]
-                v2 = w00 * CC[r + 4, l] + w10 * CC[r + 5, l] + w01 * CC[r + 6, l] + w11 * CC[r + 7, l]
-                tm = S[S_TM, l]
+                w00 = S[S_W00 * KS + l]
+                w10 = S[S_W10 * KS + l]
+                w01 = S[S_W01 * KS + l]
+                w11 = S[S_W11 * KS + l]
+                v = (w00 * CC[r * KS + l] + w10 * CC[(r + 1) * KS + l] + w01 * CC[(r + 2) * KS + l]
+                     + w11 * CC[(r + 3) * KS + l])
+                v2 = (w00 * CC[(r + 4) * KS + l] + w10 * CC[(r + 5) * KS + l] + w01 * CC[(r + 6) * KS + l]
+                      + w11 * CC[(r + 7) * KS + l])
+                tm = S[S_TM * KS + l]
                 vb = (1.0 - tm) * v + tm * v2
-                CB[c, l] = vb if tm > 0.0 else v
+                CB[c * KS + l] = vb if tm > 0.0 else v
         else:
             for l in range(w):
-                CB[c, l] = (S[S_W00, l] * CC[r, l] + S[S_W10, l] * CC[r + 1, l]
-                            + S[S_W01, l] * CC[r + 2, l] + S[S_W11, l] * CC[r + 3, l])
+                CB[c * KS + l] = (S[S_W00 * KS + l] * CC[r * KS + l]
+                                  + S[S_W10 * KS + l] * CC[(r + 1) * KS + l]
+                                  + S[S_W01 * KS + l] * CC[(r + 2) * KS + l]
+                                  + S[S_W11 * KS + l] * CC[(r + 3) * KS + l])
 
 
 @nb.njit(**_LANE_LEAF)
@@ -328,69 +393,70 @@ def _lane_linear(S, CB, w, coef):
         b1 = coef[0, 0, kk, 4]
         b2 = coef[0, 0, kk, 5]
         for l in range(w):
-            dx = S[S_DX, l]
-            dy = S[S_DY, l]
-            dz = S[S_DZ, l]
-            inv_u = 1.0 / S[S_SPEED, l]
-            CB[kk, l] = (a0 * dx + a1 * dy + a2 * dz) * inv_u
-            CB[3 + kk, l] = (b0 * dx + b1 * dy + b2 * dz) * inv_u
+            dx = S[S_DX * KS + l]
+            dy = S[S_DY * KS + l]
+            dz = S[S_DZ * KS + l]
+            inv_u = 1.0 / S[S_SPEED * KS + l]
+            CB[kk * KS + l] = (a0 * dx + a1 * dy + a2 * dz) * inv_u
+            CB[(3 + kk) * KS + l] = (b0 * dx + b1 * dy + b2 * dz) * inv_u
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_damping(Y, S, P, CB, w):
     for kk in range(6):
         for l in range(w):
-            f = P[P_LEN, l] / S[S_SPEED, l]
-            wp = Y[IP, l] * f
-            wq = Y[IQ, l] * f
-            wr = Y[IR, l] * f
-            CB[kk, l] += (CB[6 + 3 * kk, l] * wp + CB[7 + 3 * kk, l] * wq + CB[8 + 3 * kk, l] * wr)
+            f = P[P_LEN * KS + l] / S[S_SPEED * KS + l]
+            wp = Y[IP * KS + l] * f
+            wq = Y[IQ * KS + l] * f
+            wr = Y[IR * KS + l] * f
+            CB[kk * KS + l] += (CB[(6 + 3 * kk) * KS + l] * wp + CB[(7 + 3 * kk) * KS + l] * wq
+                                + CB[(8 + 3 * kk) * KS + l] * wr)
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity):
     """Loads to inertial forces and body moments, Newton and Euler: the derivative into OUT."""
     for l in range(w):
-        qw = Y[IQW, l]
-        qx = Y[IQX, l]
-        qy = Y[IQY, l]
-        qz = Y[IQZ, l]
-        p = Y[IP, l]
-        q = Y[IQ, l]
-        r = Y[IR, l]
-        OUT[IX, l] = Y[IVX, l]
-        OUT[IY, l] = Y[IVY, l]
-        OUT[IZ, l] = Y[IVZ, l]
-        OUT[IQW, l] = 0.5 * (-qx * p - qy * q - qz * r)
-        OUT[IQX, l] = 0.5 * (qw * p + qy * r - qz * q)
-        OUT[IQY, l] = 0.5 * (qw * q - qx * r + qz * p)
-        OUT[IQZ, l] = 0.5 * (qw * r + qx * q - qy * p)
-        speed = S[S_SPEED, l]
+        qw = Y[IQW * KS + l]
+        qx = Y[IQX * KS + l]
+        qy = Y[IQY * KS + l]
+        qz = Y[IQZ * KS + l]
+        p = Y[IP * KS + l]
+        q = Y[IQ * KS + l]
+        r = Y[IR * KS + l]
+        OUT[IX * KS + l] = Y[IVX * KS + l]
+        OUT[IY * KS + l] = Y[IVY * KS + l]
+        OUT[IZ * KS + l] = Y[IVZ * KS + l]
+        OUT[IQW * KS + l] = 0.5 * (-qx * p - qy * q - qz * r)
+        OUT[IQX * KS + l] = 0.5 * (qw * p + qy * r - qz * q)
+        OUT[IQY * KS + l] = 0.5 * (qw * q - qx * r + qz * p)
+        OUT[IQZ * KS + l] = 0.5 * (qw * r + qx * q - qy * p)
+        speed = S[S_SPEED * KS + l]
         fx = 0.0
         fy = 0.0
         fz = 0.0
         mx = 0.0
         my = 0.0
         mz = 0.0
-        rho = S[S_RHO, l]
-        area = P[P_AREA, l]
+        rho = S[S_RHO * KS + l]
+        area = P[P_AREA * KS + l]
         if aero_kind == K.AERO_CONSTANT:
             k = -0.5 * rho * speed * cd * area
-            fx = k * S[S_UX, l]
-            fy = k * S[S_UY, l]
-            fz = k * S[S_UZ, l]
+            fx = k * S[S_UX * KS + l]
+            fy = k * S[S_UY * KS + l]
+            fz = k * S[S_UZ * KS + l]
         elif aero_kind != K.AERO_NONE:
             qa = 0.5 * rho * speed * speed * area
-            fbx = qa * CB[0, l]
-            fby = qa * CB[1, l]
-            fbz = qa * CB[2, l]
-            qal = qa * P[P_LEN, l]
-            mx = qal * CB[3, l]
-            my = qal * CB[4, l]
-            mz = qal * CB[5, l]
-            fx = S[S_C + 0, l] * fbx + S[S_C + 1, l] * fby + S[S_C + 2, l] * fbz
-            fy = S[S_C + 3, l] * fbx + S[S_C + 4, l] * fby + S[S_C + 5, l] * fbz
-            fz = S[S_C + 6, l] * fbx + S[S_C + 7, l] * fby + S[S_C + 8, l] * fbz
+            fbx = qa * CB[0 * KS + l]
+            fby = qa * CB[1 * KS + l]
+            fbz = qa * CB[2 * KS + l]
+            qal = qa * P[P_LEN * KS + l]
+            mx = qal * CB[3 * KS + l]
+            my = qal * CB[4 * KS + l]
+            mz = qal * CB[5 * KS + l]
+            fx = S[(S_C + 0) * KS + l] * fbx + S[(S_C + 1) * KS + l] * fby + S[(S_C + 2) * KS + l] * fbz
+            fy = S[(S_C + 3) * KS + l] * fbx + S[(S_C + 4) * KS + l] * fby + S[(S_C + 5) * KS + l] * fbz
+            fz = S[(S_C + 6) * KS + l] * fbx + S[(S_C + 7) * KS + l] * fby + S[(S_C + 8) * KS + l] * fbz
         on = speed > 0.0
         fx = fx if on else 0.0
         fy = fy if on else 0.0
@@ -398,26 +464,31 @@ def _lane_back(Y, OUT, S, P, CB, w, aero_kind, cd, gravity):
         mx = mx if on else 0.0
         my = my if on else 0.0
         mz = mz if on else 0.0
-        inv_m = P[P_INV_M, l]
-        OUT[IVX, l] = fx * inv_m
-        OUT[IVY, l] = fy * inv_m
+        inv_m = P[P_INV_M * KS + l]
+        OUT[IVX * KS + l] = fx * inv_m
+        OUT[IVY * KS + l] = fy * inv_m
         vz = fz * inv_m
-        OUT[IVZ, l] = vz - K.GRAVITY_M_S2 if gravity else vz
-        lx = P[P_I + 0, l] * p + P[P_I + 1, l] * q + P[P_I + 2, l] * r
-        ly = P[P_I + 3, l] * p + P[P_I + 4, l] * q + P[P_I + 5, l] * r
-        lz = P[P_I + 6, l] * p + P[P_I + 7, l] * q + P[P_I + 8, l] * r
+        OUT[IVZ * KS + l] = vz - K.GRAVITY_M_S2 if gravity else vz
+        lx = P[(P_I + 0) * KS + l] * p + P[(P_I + 1) * KS + l] * q + P[(P_I + 2) * KS + l] * r
+        ly = P[(P_I + 3) * KS + l] * p + P[(P_I + 4) * KS + l] * q + P[(P_I + 5) * KS + l] * r
+        lz = P[(P_I + 6) * KS + l] * p + P[(P_I + 7) * KS + l] * q + P[(P_I + 8) * KS + l] * r
         rx = mx - (q * lz - r * ly)
         ry = my - (r * lx - p * lz)
         rz = mz - (p * ly - q * lx)
-        OUT[IP, l] = P[P_II + 0, l] * rx + P[P_II + 1, l] * ry + P[P_II + 2, l] * rz
-        OUT[IQ, l] = P[P_II + 3, l] * rx + P[P_II + 4, l] * ry + P[P_II + 5, l] * rz
-        OUT[IR, l] = P[P_II + 6, l] * rx + P[P_II + 7, l] * ry + P[P_II + 8, l] * rz
+        OUT[IP * KS + l] = (P[(P_II + 0) * KS + l] * rx + P[(P_II + 1) * KS + l] * ry
+                             + P[(P_II + 2) * KS + l] * rz)
+        OUT[IQ * KS + l] = (P[(P_II + 3) * KS + l] * rx + P[(P_II + 4) * KS + l] * ry
+                             + P[(P_II + 5) * KS + l] * rz)
+        OUT[IR * KS + l] = (P[(P_II + 6) * KS + l] * rx + P[(P_II + 7) * KS + l] * ry
+                             + P[(P_II + 8) * KS + l] * rz)
 
 
 @nb.njit(inline="always", **_LANE_LEAF)
 def _blend(CC, r, l, w00, w10, w01, w11, tm):
-    v = w00 * CC[r, l] + w10 * CC[r + 1, l] + w01 * CC[r + 2, l] + w11 * CC[r + 3, l]
-    v2 = w00 * CC[r + 4, l] + w10 * CC[r + 5, l] + w01 * CC[r + 6, l] + w11 * CC[r + 7, l]
+    v = (w00 * CC[r * KS + l] + w10 * CC[(r + 1) * KS + l] + w01 * CC[(r + 2) * KS + l]
+         + w11 * CC[(r + 3) * KS + l])
+    v2 = (w00 * CC[(r + 4) * KS + l] + w10 * CC[(r + 5) * KS + l] + w01 * CC[(r + 6) * KS + l]
+          + w11 * CC[(r + 7) * KS + l])
     vb = (1.0 - tm) * v + tm * v2
     return vb if tm > 0.0 else v
 
@@ -427,43 +498,43 @@ def _lane_table_back(Y, OUT, S, P, CC, w, gravity):
     """_lane_gather and _lane_back in one loop, for a table without rate derivatives (the six
     coefficients stay in registers). With one Mach value S_TM is 0 and only v counts."""
     for l in range(w):
-        w00 = S[S_W00, l]
-        w10 = S[S_W10, l]
-        w01 = S[S_W01, l]
-        w11 = S[S_W11, l]
-        tm = S[S_TM, l]
+        w00 = S[S_W00 * KS + l]
+        w10 = S[S_W10 * KS + l]
+        w01 = S[S_W01 * KS + l]
+        w11 = S[S_W11 * KS + l]
+        tm = S[S_TM * KS + l]
         cf0 = _blend(CC, 0, l, w00, w10, w01, w11, tm)
         cf1 = _blend(CC, 8, l, w00, w10, w01, w11, tm)
         cf2 = _blend(CC, 16, l, w00, w10, w01, w11, tm)
         cf3 = _blend(CC, 24, l, w00, w10, w01, w11, tm)
         cf4 = _blend(CC, 32, l, w00, w10, w01, w11, tm)
         cf5 = _blend(CC, 40, l, w00, w10, w01, w11, tm)
-        qw = Y[IQW, l]
-        qx = Y[IQX, l]
-        qy = Y[IQY, l]
-        qz = Y[IQZ, l]
-        p = Y[IP, l]
-        q = Y[IQ, l]
-        r = Y[IR, l]
-        OUT[IX, l] = Y[IVX, l]
-        OUT[IY, l] = Y[IVY, l]
-        OUT[IZ, l] = Y[IVZ, l]
-        OUT[IQW, l] = 0.5 * (-qx * p - qy * q - qz * r)
-        OUT[IQX, l] = 0.5 * (qw * p + qy * r - qz * q)
-        OUT[IQY, l] = 0.5 * (qw * q - qx * r + qz * p)
-        OUT[IQZ, l] = 0.5 * (qw * r + qx * q - qy * p)
-        speed = S[S_SPEED, l]
-        qa = 0.5 * S[S_RHO, l] * speed * speed * P[P_AREA, l]
+        qw = Y[IQW * KS + l]
+        qx = Y[IQX * KS + l]
+        qy = Y[IQY * KS + l]
+        qz = Y[IQZ * KS + l]
+        p = Y[IP * KS + l]
+        q = Y[IQ * KS + l]
+        r = Y[IR * KS + l]
+        OUT[IX * KS + l] = Y[IVX * KS + l]
+        OUT[IY * KS + l] = Y[IVY * KS + l]
+        OUT[IZ * KS + l] = Y[IVZ * KS + l]
+        OUT[IQW * KS + l] = 0.5 * (-qx * p - qy * q - qz * r)
+        OUT[IQX * KS + l] = 0.5 * (qw * p + qy * r - qz * q)
+        OUT[IQY * KS + l] = 0.5 * (qw * q - qx * r + qz * p)
+        OUT[IQZ * KS + l] = 0.5 * (qw * r + qx * q - qy * p)
+        speed = S[S_SPEED * KS + l]
+        qa = 0.5 * S[S_RHO * KS + l] * speed * speed * P[P_AREA * KS + l]
         fbx = qa * cf0
         fby = qa * cf1
         fbz = qa * cf2
-        qal = qa * P[P_LEN, l]
+        qal = qa * P[P_LEN * KS + l]
         mx = qal * cf3
         my = qal * cf4
         mz = qal * cf5
-        fx = S[S_C + 0, l] * fbx + S[S_C + 1, l] * fby + S[S_C + 2, l] * fbz
-        fy = S[S_C + 3, l] * fbx + S[S_C + 4, l] * fby + S[S_C + 5, l] * fbz
-        fz = S[S_C + 6, l] * fbx + S[S_C + 7, l] * fby + S[S_C + 8, l] * fbz
+        fx = S[(S_C + 0) * KS + l] * fbx + S[(S_C + 1) * KS + l] * fby + S[(S_C + 2) * KS + l] * fbz
+        fy = S[(S_C + 3) * KS + l] * fbx + S[(S_C + 4) * KS + l] * fby + S[(S_C + 5) * KS + l] * fbz
+        fz = S[(S_C + 6) * KS + l] * fbx + S[(S_C + 7) * KS + l] * fby + S[(S_C + 8) * KS + l] * fbz
         on = speed > 0.0
         fx = fx if on else 0.0
         fy = fy if on else 0.0
@@ -471,30 +542,27 @@ def _lane_table_back(Y, OUT, S, P, CC, w, gravity):
         mx = mx if on else 0.0
         my = my if on else 0.0
         mz = mz if on else 0.0
-        inv_m = P[P_INV_M, l]
-        OUT[IVX, l] = fx * inv_m
-        OUT[IVY, l] = fy * inv_m
+        inv_m = P[P_INV_M * KS + l]
+        OUT[IVX * KS + l] = fx * inv_m
+        OUT[IVY * KS + l] = fy * inv_m
         vz = fz * inv_m
-        OUT[IVZ, l] = vz - K.GRAVITY_M_S2 if gravity else vz
-        lx = P[P_I + 0, l] * p + P[P_I + 1, l] * q + P[P_I + 2, l] * r
-        ly = P[P_I + 3, l] * p + P[P_I + 4, l] * q + P[P_I + 5, l] * r
-        lz = P[P_I + 6, l] * p + P[P_I + 7, l] * q + P[P_I + 8, l] * r
+        OUT[IVZ * KS + l] = vz - K.GRAVITY_M_S2 if gravity else vz
+        lx = P[(P_I + 0) * KS + l] * p + P[(P_I + 1) * KS + l] * q + P[(P_I + 2) * KS + l] * r
+        ly = P[(P_I + 3) * KS + l] * p + P[(P_I + 4) * KS + l] * q + P[(P_I + 5) * KS + l] * r
+        lz = P[(P_I + 6) * KS + l] * p + P[(P_I + 7) * KS + l] * q + P[(P_I + 8) * KS + l] * r
         rx = mx - (q * lz - r * ly)
         ry = my - (r * lx - p * lz)
         rz = mz - (p * ly - q * lx)
-        OUT[IP, l] = P[P_II + 0, l] * rx + P[P_II + 1, l] * ry + P[P_II + 2, l] * rz
-        OUT[IQ, l] = P[P_II + 3, l] * rx + P[P_II + 4, l] * ry + P[P_II + 5, l] * rz
-        OUT[IR, l] = P[P_II + 6, l] * rx + P[P_II + 7, l] * ry + P[P_II + 8, l] * rz
-
-
-@nb.njit(**_LANE_LEAF)
-def _lane_count_clamps(S, IS, CL, w):
-    for l in range(w):
-        CL[l] += IS[IS_CLAMP, l] if S[S_SPEED, l] > 0.0 else 0
+        OUT[IP * KS + l] = (P[(P_II + 0) * KS + l] * rx + P[(P_II + 1) * KS + l] * ry
+                             + P[(P_II + 2) * KS + l] * rz)
+        OUT[IQ * KS + l] = (P[(P_II + 3) * KS + l] * rx + P[(P_II + 4) * KS + l] * ry
+                             + P[(P_II + 5) * KS + l] * rz)
+        OUT[IR * KS + l] = (P[(P_II + 6) * KS + l] * rx + P[(P_II + 7) * KS + l] * ry
+                             + P[(P_II + 8) * KS + l] * rz)
 
 
 def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity):
-    """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13, K) -> OUT (13, K), with
+    """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13 * KS) -> OUT (13 * KS), with
     the lanes' parameters P, scratch S, IS, CB, corner cache CC/CBASE and clamp counts CL."""
     aero_kind = aero.kind
     coef = aero.coef
@@ -504,23 +572,26 @@ def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, en
     nbeta = coef.shape[2]
     nc = coef.shape[3]
     na1 = coef.shape[1] + 1
-    if aero_kind != K.AERO_NONE:
+    if aero_kind == K.AERO_TABLE:
+        if std_atm:
+            _lane_atmosphere(Y, S, w, env, environment.atm_params, environment.atm_layers)
+        _lane_table_front(Y, S, IS, CL, w, env, mach_grid, aero.alpha0, aero.dalpha, aero.beta0, aero.dbeta,
+                          na1, nbeta, nc)
+        if mach_grid.shape[0] > 1:
+            _lane_mach(S, IS, w, mach_grid, na1, nbeta, nc)
+        _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
+        if not use_damping:
+            _lane_table_back(Y, OUT, S, P, CC, w, gravity)
+            return
+        _lane_gather(S, CC, CB, w, mach_grid.shape[0], nc)
+    elif aero_kind != K.AERO_NONE:
         _lane_front(Y, S, w, env)
         if std_atm:
             _lane_atmosphere(Y, S, w, env, environment.atm_params, environment.atm_layers)
-        if aero_kind == K.AERO_TABLE:
-            _lane_angles(S, w)
-            _lane_cell(S, IS, w, mach_grid, aero.alpha0, aero.dalpha, aero.beta0, aero.dbeta, na1, nbeta, nc)
-            _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
-            _lane_count_clamps(S, IS, CL, w)
-            if not use_damping:
-                _lane_table_back(Y, OUT, S, P, CC, w, gravity)
-                return
-            _lane_gather(S, CC, CB, w, mach_grid.shape[0], nc)
-        elif aero_kind == K.AERO_LINEAR:
+        if aero_kind == K.AERO_LINEAR:
             _lane_linear(S, CB, w, coef)
-        if use_damping:
-            _lane_damping(Y, S, P, CB, w)
+    if use_damping and aero_kind != K.AERO_NONE:
+        _lane_damping(Y, S, P, CB, w)
     _lane_back(Y, OUT, S, P, CB, w, aero_kind, aero.cd, gravity)
 
 
@@ -534,21 +605,23 @@ def _stage(Y0, F, YT, w, a):
     """YT = Y0 + a F (a = 0.5 h or h, as the scalar kernel's ``0.5 * h * f`` / ``h * f``)."""
     for c in range(STATE_SIZE):
         for l in range(w):
-            YT[c, l] = Y0[c, l] + a * F[c, l]
+            YT[c * KS + l] = Y0[c * KS + l] + a * F[c * KS + l]
 
 
 @nb.njit(**_LANE_LEAF)
 def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
     for c in range(STATE_SIZE):
         for l in range(w):
-            Y1[c, l] = Y0[c, l] + h / 6.0 * (K1[c, l] + 2.0 * K2[c, l] + 2.0 * K3[c, l] + K4[c, l])
+            i = c * KS + l
+            Y1[i] = Y0[i] + h / 6.0 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i])
     for l in range(w):
-        n = math.sqrt(Y1[IQW, l] ** 2 + Y1[IQX, l] ** 2 + Y1[IQY, l] ** 2 + Y1[IQZ, l] ** 2)
+        n = math.sqrt(Y1[IQW * KS + l] ** 2 + Y1[IQX * KS + l] ** 2 + Y1[IQY * KS + l] ** 2
+                      + Y1[IQZ * KS + l] ** 2)
         inv = 1.0 / n
-        Y1[IQW, l] *= inv
-        Y1[IQX, l] *= inv
-        Y1[IQY, l] *= inv
-        Y1[IQZ, l] *= inv
+        Y1[IQW * KS + l] *= inv
+        Y1[IQX * KS + l] *= inv
+        Y1[IQY * KS + l] *= inv
+        Y1[IQZ * KS + l] *= inv
 
 
 @nb.njit(**_LANE_LEAF)
@@ -571,17 +644,18 @@ def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds,
         FLAG[l] = 0
     for c in range(STATE_SIZE):
         for l in range(w):
-            good = math.isfinite(Y1[c, l]) & math.isfinite(F1[c, l])
+            good = math.isfinite(Y1[c * KS + l]) & math.isfinite(F1[c * KS + l])
             FLAG[l] = FLAG[l] if good else 1
     for l in range(w):
         t1 = T0[l] + h
-        x = Y1[IX, l]
+        x = Y1[IX * KS + l]
         # bitwise, not short-circuit: no branch, so no loop versions per combination of stops
         hit = (x >= NEXTX[l]) | (SL[l] + 1 >= max_steps) | (SL[l] + 1 >= NEXTREC[l])
-        hit = hit | (on0 & (Y1[IVX, l] - th0 <= 0.0))
-        hit = hit | (on1 & (math.sqrt(Y1[IVX, l] ** 2 + Y1[IVY, l] ** 2 + Y1[IVZ, l] ** 2) - th1 <= 0.0))
+        hit = hit | (on0 & (Y1[IVX * KS + l] - th0 <= 0.0))
+        speed = math.sqrt(Y1[IVX * KS + l] ** 2 + Y1[IVY * KS + l] ** 2 + Y1[IVZ * KS + l] ** 2)
+        hit = hit | (on1 & (speed - th1 <= 0.0))
         hit = hit | (on2 & (th2 - x <= 0.0))
-        hit = hit | (on3 & (start_alt + Y1[IZ, l] <= 0.0))
+        hit = hit | (on3 & (start_alt + Y1[IZ * KS + l] <= 0.0))
         hit = hit | (on4 & (th4 - t1 <= 0.0))
         flag = FLAG[l] if not hit else 1
         FLAG[l] = flag
@@ -591,18 +665,18 @@ def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds,
 
 @nb.njit(**_LANE_LEAF)
 def _event_value_lane(kind, threshold, t, Y, l, start_alt):
-    """kernels._event_value on lane ``l`` of a (13, K) array (same expressions)."""
+    """kernels._event_value on lane ``l`` of a flat (13 * KS) array (same expressions)."""
     if kind == 0:
-        return Y[IVX, l] - threshold
+        return Y[IVX * KS + l] - threshold
     if kind == 1:
-        return math.sqrt(Y[IVX, l] ** 2 + Y[IVY, l] ** 2 + Y[IVZ, l] ** 2) - threshold
+        return math.sqrt(Y[IVX * KS + l] ** 2 + Y[IVY * KS + l] ** 2 + Y[IVZ * KS + l] ** 2) - threshold
     if kind == 2:
-        return threshold - Y[IX, l]
+        return threshold - Y[IX * KS + l]
     if kind == 3:
-        return start_alt + Y[IZ, l]
+        return start_alt + Y[IZ * KS + l]
     if kind == 4:
         return threshold - t
-    return threshold - Y[IX, l]
+    return threshold - Y[IX * KS + l]
 
 
 @nb.njit(**_DRIVER)
@@ -668,7 +742,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     gravity = env[K.ENV_GRAVITY] != 0.0
     std_atm = atm_params[0] != 0.0
     nc = coef.shape[3]
-    kl = max(1, lanes)
+    kl = min(max(1, lanes), KS)
 
     active = np.zeros(K.N_EVENTS, dtype=np.bool_)
     thresholds = np.zeros(K.N_EVENTS)
@@ -679,19 +753,19 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             active[kind] = not math.isnan(stops[kind if kind < 3 else K.STOPV_TIME])
             thresholds[kind] = stops[kind if kind < 3 else K.STOPV_TIME]
 
-    Y0 = np.zeros((STATE_SIZE, kl))
-    F0 = np.zeros((STATE_SIZE, kl))
-    YT = np.zeros((STATE_SIZE, kl))
-    K2 = np.zeros((STATE_SIZE, kl))
-    K3 = np.zeros((STATE_SIZE, kl))
-    K4 = np.zeros((STATE_SIZE, kl))
-    Y1 = np.zeros((STATE_SIZE, kl))
-    F1 = np.zeros((STATE_SIZE, kl))
-    P = np.zeros((NPAR, kl))
-    S = np.zeros((NS, kl))
-    IS = np.zeros((NIS, kl), dtype=np.int64)
-    CB = np.zeros((max(nc, 6), kl))
-    CC = np.zeros((8 * nc, kl))
+    Y0 = np.zeros(STATE_SIZE * KS)
+    F0 = np.zeros(STATE_SIZE * KS)
+    YT = np.zeros(STATE_SIZE * KS)
+    K2 = np.zeros(STATE_SIZE * KS)
+    K3 = np.zeros(STATE_SIZE * KS)
+    K4 = np.zeros(STATE_SIZE * KS)
+    Y1 = np.zeros(STATE_SIZE * KS)
+    F1 = np.zeros(STATE_SIZE * KS)
+    P = np.zeros(NPAR * KS)
+    S = np.zeros(NS * KS)
+    IS = np.zeros(NIS * KS, dtype=np.int64)
+    CB = np.zeros(max(nc, 6) * KS)
+    CC = np.zeros(8 * nc * KS)
     CBASE = np.full(kl, -1, dtype=np.int64)
     CL = np.zeros(kl, dtype=np.int64)
     FLAG = np.zeros(kl, dtype=np.int64)
@@ -770,15 +844,15 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 LASTT[l] = t0
             NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
             for c in range(STATE_SIZE):
-                Y0[c, l] = y0[c]
-                F0[c, l] = f0[c]
-            P[P_INV_M, l] = 1.0 / mass[i]
-            P[P_AREA, l] = area[i]
-            P[P_LEN, l] = length[i]
+                Y0[c * KS + l] = y0[c]
+                F0[c * KS + l] = f0[c]
+            P[P_INV_M * KS + l] = 1.0 / mass[i]
+            P[P_AREA * KS + l] = area[i]
+            P[P_LEN * KS + l] = length[i]
             for a in range(3):
                 for b in range(3):
-                    P[P_I + 3 * a + b, l] = inertia[i, a, b]
-                    P[P_II + 3 * a + b, l] = inv_inertia[i, a, b]
+                    P[(P_I + 3 * a + b) * KS + l] = inertia[i, a, b]
+                    P[(P_II + 3 * a + b) * KS + l] = inv_inertia[i, a, b]
         if w == 0:
             break
         # ------------------------------------------------------------ one RK4 step, w lanes
@@ -804,13 +878,13 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             i = MEM[l]
             finite = True
             for c in range(STATE_SIZE):
-                if not (math.isfinite(Y1[c, l]) and math.isfinite(F1[c, l])):
+                if not (math.isfinite(Y1[c * KS + l]) and math.isfinite(F1[c * KS + l])):
                     finite = False
             if not finite:
                 status[i] = STOP_FAILED  # the state stays the one before the failed step
                 for c in range(STATE_SIZE):
-                    Y1[c, l] = Y0[c, l]
-                    F1[c, l] = F0[c, l]
+                    Y1[c * KS + l] = Y0[c * KS + l]
+                    F1[c * KS + l] = F0[c * KS + l]
                 DONE[l] = 1
                 any_done = True
                 continue
@@ -826,10 +900,10 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 if g1 <= 0.0:
                     if not copied:
                         for c in range(STATE_SIZE):
-                            y0[c] = Y0[c, l]
-                            y1[c] = Y1[c, l]
-                            f0[c] = F0[c, l]
-                            f1[c] = F1[c, l]
+                            y0[c] = Y0[c * KS + l]
+                            y1[c] = Y1[c * KS + l]
+                            f0[c] = F0[c * KS + l]
+                            f1[c] = F1[c * KS + l]
                         copied = True
                     g0 = K._event_value(kind, thresholds[kind], t0, y0, start_alt)
                     th = K._locate(kind, thresholds[kind], 0.0, 1.0, g0, g1, t0, h, start_alt,
@@ -842,14 +916,14 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 K._interpolate(K.METHOD_RK4, theta_end, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ytmp)
                 x_end = ytmp[IX]
             else:
-                x_end = Y1[IX, l]
+                x_end = Y1[IX * KS + l]
             while next_station[i] < nst and stations[next_station[i]] <= x_end:
                 if not copied:
                     for c in range(STATE_SIZE):
-                        y0[c] = Y0[c, l]
-                        y1[c] = Y1[c, l]
-                        f0[c] = F0[c, l]
-                        f1[c] = F1[c, l]
+                        y0[c] = Y0[c * KS + l]
+                        y1[c] = Y1[c * KS + l]
+                        f0[c] = F0[c * KS + l]
+                        f1[c] = F1[c * KS + l]
                     copied = True
                 j = next_station[i]
                 g0 = K._event_value(K.EVENT_STATION, stations[j], t0, y0, start_alt)
@@ -871,15 +945,15 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                                            aero, cbuf, environment)
                 status[i] = hit + 1
                 for c in range(STATE_SIZE):
-                    Y1[c, l] = ytmp[c]
-                    F1[c, l] = f0[c]
+                    Y1[c * KS + l] = ytmp[c]
+                    F1[c * KS + l] = f0[c]
                 DONE[l] = 1
                 any_done = True
             else:
                 T0[l] = t1
                 if SL[l] >= NEXTREC[l]:
                     for c in range(STATE_SIZE):
-                        ybuf[c] = Y1[c, l]
+                        ybuf[c] = Y1[c * KS + l]
                     H = _hist_add(H, hn, i, t1, ybuf)
                     hn += 1
                     LASTT[l] = t1
@@ -900,14 +974,14 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 continue
             i = MEM[l]
             for c in range(STATE_SIZE):
-                y[i, c] = Y0[c, l]
-                f[i, c] = F0[c, l]
+                y[i, c] = Y0[c * KS + l]
+                f[i, c] = F0[c * KS + l]
             t[i] = T0[l]
             clamps[i] += CL[l]
             steps[i] = SL[l]
             if use_hist and LASTT[l] != T0[l]:
                 for c in range(STATE_SIZE):
-                    ybuf[c] = Y0[c, l]
+                    ybuf[c] = Y0[c * KS + l]
                 H = _hist_add(H, hn, i, T0[l], ybuf)
                 hn += 1
             last = w - 1
@@ -922,10 +996,10 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 NEXTREC[l] = NEXTREC[last]
                 LASTT[l] = LASTT[last]
                 for c in range(STATE_SIZE):
-                    Y0[c, l] = Y0[c, last]
-                    F0[c, l] = F0[c, last]
+                    Y0[c * KS + l] = Y0[c * KS + last]
+                    F0[c * KS + l] = F0[c * KS + last]
                 for c in range(NPAR):
-                    P[c, l] = P[c, last]
+                    P[c * KS + l] = P[c * KS + last]
             w -= 1
             # do not advance l: the moved lane is examined next
     return lane_steps, hn, H
