@@ -8,7 +8,8 @@ CPU time is the steadier figure (it does not count the time another process held
 1. The report's orientation study on one core: 100 trajectories of the example fragment, its
    5-degree Newtonian table at Mach 2.5 / 4 / 7.5, RK4 dt = 1e-5 s, 2.5 -> 1 km/s, ``workers=1``;
    results checked bit-identical between the kernels.
-2. ``--lanes-sweep``: the same with 8, 16, 32, 64 lanes (how DEFAULT_LANES was chosen).
+2. ``--lanes-sweep``: the same with 8, 16 and 32 lanes (how DEFAULT_LANES was chosen; the lane
+   arrays' row stride ``lanes.KS`` = 32 is a compile-time constant, the most lanes one batch flies).
 3. Both cores, ``--parallel-n`` (default 1000) trajectories: the lane kernel on 2 threads, on the
    2-process pool, on one core, and today's default (scalar kernel, process pool).
 4. ``--study``: ``fragmodel study examples/report-study.toml`` with ``FRAGMODEL_FLIGHT_KERNEL``
@@ -16,9 +17,16 @@ CPU time is the steadier figure (it does not count the time another process held
 5. ``--asm``: compile the lane kernel afresh in a subprocess (empty numba cache) and count the
    vector instructions in its machine code (gathers, ymm/zmm registers).
 6. A paper projection of core-hours for 10^7 trajectories with both kernels.
+7. ``--profile N``: only the lane kernel on the orientation study, N times, after writing
+   ``/tmp/perf-<pid>.map`` for the compiled functions, so that ``perf`` names numba's JIT code (the
+   llvmlite wheel has no perf JIT listener: ``NUMBA_ENABLE_PROFILING`` writes no map). Functions
+   loaded from numba's cache are mapped from their object code's symbol table; run it under
+   ``perf record -e cpu-clock`` (software event: hardware counters are not available in this VM).
 
     .venv/bin/python bench/bench_lanes.py --runs 5 --lanes-sweep --study --asm
     .venv/bin/python bench/bench_lanes.py --quick
+    perf record -e cpu-clock -F 4000 -o lanes.perf .venv/bin/python bench/bench_lanes.py --profile 40
+    perf report -i lanes.perf --sort sym
 """
 
 from __future__ import annotations
@@ -174,7 +182,7 @@ def study(runs: int, config: str):
 
     once("lanes")  # warm caches (not counted)
     once("scalar")
-    rows = {"scalar": [], "lanes": []}
+    rows: dict[str, list[dict]] = {"scalar": [], "lanes": []}
     for _ in range(runs):
         for k in rows:
             rows[k].append(once(k))
@@ -242,18 +250,79 @@ def projection(one, study_out, n_total=1e7):
     return res
 
 
+def _keep_objects() -> dict:
+    """Record the object code of every numba library compiled or loaded from here on."""
+    import numba.core.codegen as cg
+
+    kept: dict = {}
+    orig = cg.CPUCodeLibrary._set_compiled_object
+
+    def keep(self, value):
+        kept[id(self)] = (self, bytes(value))
+        return orig(self, value)
+
+    cg.CPUCodeLibrary._set_compiled_object = keep  # type: ignore[method-assign]
+    return kept
+
+
+def write_perf_map(kept: dict) -> Path:
+    """/tmp/perf-<pid>.map with every function (also linked-in leaves) of the recorded objects."""
+    lines = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, (lib, obj) in enumerate(kept.values()):
+            path = Path(tmp) / f"{k}.o"
+            path.write_bytes(obj)
+            nm = subprocess.run(["nm", "-S", "--defined-only", str(path)], capture_output=True,
+                                text=True).stdout
+            ents, base = [], None
+            for ln in nm.splitlines():
+                parts = ln.split()
+                if len(parts) != 4 or parts[2] not in "tTwW":
+                    continue
+                ents.append((int(parts[0], 16), int(parts[1], 16), parts[3]))
+                if base is None and parts[2] == "T":
+                    try:
+                        addr = lib.codegen._engine.get_function_address(parts[3])
+                    except Exception:
+                        addr = 0
+                    if addr:
+                        base = addr - int(parts[0], 16)
+            if base is not None:  # one .text section per object: symbols keep their offsets
+                lines += [f"{base + v:x} {size:x} {name}" for v, size, name in ents]
+    out = Path(f"/tmp/perf-{os.getpid()}.map")
+    out.write_text("\n".join(sorted(set(lines))) + "\n")
+    return out
+
+
+def profile(body, table, cfg, n, reps, kept):
+    y = _states(n)
+    fly_batch(body, table, y[:2], cfg, workers=1, kernel="lanes")  # compile / load the cache
+    print(f"perf map: {write_perf_map(kept)} ({len(kept)} objects)")
+    cpu = []
+    for _ in range(reps):
+        c0 = time.process_time()
+        res = fly_batch(body, table, y, cfg, workers=1, kernel="lanes")
+        cpu.append(time.process_time() - c0)
+    steps = int(res.steps.sum())
+    med = _med(cpu)
+    print(f"{reps} runs of the lane kernel, {n} trajectories, {steps} steps: CPU median {med * 1e3:.1f} ms "
+          f"({steps / med / 1e6:.2f} M steps/s), load {_fmt(os.getloadavg(), 1)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=100, help="trajectories on one core (default 100)")
     ap.add_argument("--runs", type=int, default=5, help="interleaved runs per case (median)")
     ap.add_argument("--parallel-n", type=int, default=1000, help="trajectories on all cores (0: skip)")
-    ap.add_argument("--lanes-sweep", action="store_true", help="also 8, 16, 64 lanes on one core")
+    ap.add_argument("--lanes-sweep", action="store_true", help="also 8 and 16 lanes on one core")
     ap.add_argument("--study", action="store_true", help="also the whole example study, both kernels")
     ap.add_argument("--study-config", default="examples/report-study.toml")
     ap.add_argument("--asm", action="store_true", help="count vector instructions in a fresh compile")
     ap.add_argument("--quick", action="store_true", help="3 runs, 400 parallel trajectories")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
+    ap.add_argument("--profile", type=int, metavar="N", help="only the lane kernel, N runs, with a perf map")
     args = ap.parse_args()
+    kept = _keep_objects() if args.profile else None
     if args.quick:
         args.runs, args.parallel_n = 3, 400
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, numba noalias option "
@@ -263,7 +332,10 @@ def main() -> None:
     body = Body.from_fragment(fragment)
     cfg = FlightConfig(stops=StopConditions(horizontal_speed_m_s=V_STOP),
                        integrator=IntegratorConfig(method="rk4", dt_s=DT))
-    lanes_list = [8, 16, 32, 64] if args.lanes_sweep else [L.DEFAULT_LANES]
+    if args.profile:
+        profile(body, table, cfg, args.n, args.profile, kept)
+        return
+    lanes_list = [k for k in (8, 16, 32, 64) if k <= L.MAX_LANES] if args.lanes_sweep else [L.DEFAULT_LANES]
     figures = {"one_core": one_core(body, table, cfg, args.n, args.runs, lanes_list)}
     if args.parallel_n:
         figures["two_cores"] = two_cores(body, table, cfg, args.parallel_n, max(3, args.runs - 2))
