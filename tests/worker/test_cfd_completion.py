@@ -4,17 +4,16 @@ successful run at the same (Mach, grid node); only the missing runs go to the so
 
 ``test_matching_rule_*``: no solver, no worker (the earlier database's finished runs are written
 into the catalogue as a worker would have: done job rows with their JSON result blobs), a
-couple of seconds. ``test_a_corrected_table_is_completed_*``: real rhoCentralFoam runs through a
-real Celery worker on the tiny cube of test_cfd_jobs.py: two runs, then one (~1 min).
+couple of seconds. The end-to-end case with real rhoCentralFoam runs through a real Celery
+worker is the last step of test_cfd_jobs.py's job-path test (its tiny cube's two runs, then a
+superset request that runs one more), so the suite pays for the two first runs once.
 Skipped with the reason when OpenFOAM or gmsh is missing, except under CI=true."""
 
 from __future__ import annotations
 
 import json
 import os
-import time
 
-import numpy as np
 import pytest
 from sqlalchemy import select
 
@@ -187,73 +186,3 @@ def test_late_reuse_runs_finished_after_a_request_are_taken_when_its_jobs_start(
     coef = client.get(second["coefficients_url"]).json()
     ia, ib = coef["alpha_deg"].index(-180.0), coef["beta_deg"].index(0.0)
     assert coef["coefficients"][0][ia][ib] == ok["coefficients"], "the reused value is the CFD node's"
-
-
-@pytest.mark.timeout(900)
-def test_a_corrected_table_is_completed_by_a_later_request_with_more_directions(fleet):
-    client = fleet.start_api()
-    fleet.worker(queues="aero", concurrency=2).wait_ready()
-    fid = _cube(client, "cfd-completion")
-    t0 = time.monotonic()
-    r = client.post(f"/fragments/{fid}/aero-databases", json=_body(FIRST))
-    assert r.status_code == 202, r.text
-    first = r.json()
-    done1 = wait_for(client, first["url"], timeout_s=540)
-    t1 = time.monotonic()
-    o1 = client.get(f"{first['url']}/orientations").json()
-    assert done1["status"] == "ready", (done1.get("error"), o1)
-    assert {o["status"] for o in o1["data"]} == {"done"}, o1["data"]
-
-    r = client.post(f"/fragments/{fid}/aero-databases", json=_body(SUPERSET))
-    assert r.status_code == 202, r.text
-    second = r.json()
-    assert second["chunks_total"] == 3 and second["chunks_done"] == 2, second
-    done2 = wait_for(client, second["url"], timeout_s=540)
-    t2 = time.monotonic()
-    o2 = client.get(f"{second['url']}/orientations").json()
-    assert done2["status"] == "ready", (done2.get("error"), o2)
-    print(f"first database (2 runs) {t1 - t0:.0f} s, second (1 new run) {t2 - t1:.0f} s")
-
-    # one solver run: the new node's job ran, the other two are the first database's, not re-run
-    rows = _jobs(fleet.direct_url, second["id"])
-    mesh_jobs = [r for r in rows if r[0] == "cfd_mesh"]
-    assert [(r[1], r[2]) for r in mesh_jobs] == [("done", 0)], "the mesh was reused, not meshed again"
-    orient = [r for r in rows if r[0] == "cfd_orientation"]
-    ran = [r for r in orient if "reused_from_database" not in r[3]]
-    reused = [r for r in orient if r[3].get("reused_from_database") == first["id"]]
-    assert len(ran) == 1 and ran[0][2] >= 1 and len(reused) == 2, orient
-    assert all(r[2] == 0 for r in reused), "a reused run was never claimed by a worker"
-    assert done2["parameters"]["cfd"]["reused"] == 2 and o2["reused"] == 2
-    assert o2["mesh"] == o1["mesh"] and o2["mesh_reused_from_database"] == first["id"]
-    first_by_angle = {(o["alpha_deg"], o["beta_deg"]): o for o in o1["data"]}
-    for o in o2["data"]:
-        key = (o["alpha_deg"], o["beta_deg"])
-        if key in first_by_angle:
-            assert o["reused_from_database"] == first["id"] and o["attempts"] == 0, o
-            assert o["coefficients"] == first_by_angle[key]["coefficients"], "bit for bit the first's"
-        else:
-            assert o["reused_from_database"] is None and o["status"] in ("done", "failed"), o
-            assert o["status"] == "done" or o.get("reason"), o
-
-    # the table: the reused CFD nodes keep their values
-    coef2 = client.get(second["coefficients_url"]).json()
-    arr = np.asarray(coef2["coefficients"])
-    face_on = first_by_angle[(-180.0, 0.0)]["coefficients"]
-    ia, ib = coef2["alpha_deg"].index(-180.0), coef2["beta_deg"].index(0.0)
-    assert arr[0, ia, ib].tolist() == face_on, "a reused CFD node keeps the first database's value"
-    prov = np.asarray(coef2["flags"]["provenance"])
-    assert (prov == 1).sum() >= 3, coef2["flags"]
-
-    # deleting the first database leaves the second whole: table, orientations, logs
-    logs = {o["index"]: client.get(o["log_url"]).text for o in o2["data"] if o.get("log_url")}
-    assert len(logs) >= 2 and all("rhoCentralFoam" in t for t in logs.values())
-    d = client.delete(first["url"])
-    assert d.status_code in (200, 204), d.text
-    assert client.get(first["url"]).status_code == 404
-    assert client.get(second["coefficients_url"]).json()["coefficients"] == coef2["coefficients"]
-    after = client.get(f"{second['url']}/orientations").json()
-    assert [o["coefficients"] for o in after["data"]] == [o["coefficients"] for o in o2["data"]]
-    for o in after["data"]:
-        if o.get("log_url"):
-            assert client.get(o["log_url"]).text == logs[o["index"]]
-            assert client.get(o["history_url"]).text.startswith("time_s,Cx,Cy,Cz,Cl,Cm,Cn")
