@@ -401,6 +401,25 @@ def cmd_correct(args) -> None:
         print(f"  held-out {best_sh:32s} rmse {fit.cv[best_sh]['rmse']:.4f}")
 
 
+def cmd_window(args) -> None:
+    """Drag at equal flow times: the mean of -C_x over a window ending at each given time, from a
+    run's ``history.csv`` (time_s,Cx,...), in flow-through times."""
+    # default: D/U of the report's cylinder (D = 6 mm, Mach 1.7 in the Table 3-1 gas at 298 K)
+    flow_time = args.flow_time_s or CYLINDER_D_M / (1.7 * math.sqrt(1.4 * 287.097 * 298.0))
+    for path in args.history:
+        h = np.loadtxt(path, delimiter=",", skiprows=1)
+        tau = h[:, 0] / flow_time
+        out = []
+        for t_end in args.at:
+            sel = (tau > t_end - args.window) & (tau <= t_end)
+            if tau[-1] < t_end or sel.sum() < 2:
+                out.append(f"{t_end:g} D/U: -")
+                continue
+            w = np.gradient(h[sel, 0])  # time-weighted (the adjustable time step varies)
+            out.append(f"{t_end:g} D/U: {float(-np.sum(h[sel, 1] * w) / np.sum(w)):.4f}")
+        print(f"{path}: {tau[-1]:.1f} D/U simulated; " + ", ".join(out))
+
+
 def cmd_summary(args) -> None:
     path = Path(args.results)
     for line in path.read_text().splitlines():
@@ -476,11 +495,17 @@ def main(argv=None) -> None:
     co.add_argument("--size-m", type=float, default=0.03)
     co.add_argument("--label", default="")
     co.add_argument("--results", default=str(ROOT / "bench" / "results" / "validate_cfd.jsonl"))
+    w = sub.add_parser("window", help="drag at equal flow times from history.csv files")
+    w.add_argument("history", nargs="+")
+    w.add_argument("--at", type=float, nargs="+", default=[10, 20, 30, 40, 50])
+    w.add_argument("--window", type=float, default=5.0, help="flow-through times")
+    w.add_argument("--flow-time-s", type=float, default=None,
+                   help="the flow-through time L_r/U in s (default: the Mach 1.7 cylinder's D/U)")
     s = sub.add_parser("summary")
     s.add_argument("--results", default=str(ROOT / "bench" / "results" / "validate_cfd.jsonl"))
     args = ap.parse_args(argv)
     {"cylinder": cmd_cylinder, "body": cmd_body, "fragment-set": cmd_fragment_set, "correct": cmd_correct,
-     "summary": cmd_summary}[args.cmd](args)
+     "summary": cmd_summary, "window": cmd_window}[args.cmd](args)
 
 
 if __name__ == "__main__":
