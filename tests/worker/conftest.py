@@ -253,3 +253,16 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if here in Path(str(item.fspath)).parents:
             item.add_marker(pytest.mark.service)
+
+
+@pytest.fixture
+def openfoam_installed():
+    """Skip a flow-solver test with the reason when OpenFOAM or gmsh is missing; fail it under
+    CI=true, which installs them."""
+    from fragmodel.aero.openfoam import missing_programs
+
+    missing = missing_programs()
+    if missing:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"CI=true but the OpenFOAM backend is not usable: missing {missing}")
+        pytest.skip(f"OpenFOAM backend not installed: missing {missing}")

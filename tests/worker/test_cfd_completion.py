@@ -12,7 +12,6 @@ Skipped with the reason when OpenFOAM or gmsh is missing, except under CI=true."
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 from sqlalchemy import select
@@ -22,22 +21,11 @@ from tests.services.meshes import box_stl
 from tests.worker.conftest import wait_for
 from tests.worker.test_cfd_jobs import TINY, L
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("openfoam_installed")]
 
 #: two cube faces that ran stably in test_cfd_jobs.py, then a third face (the pole, beta = 90)
 FIRST = [[0.0, 0.0], [90.0, 0.0]]
 SUPERSET = [[0.0, 0.0], [90.0, 0.0], [0.0, 90.0]]
-
-
-@pytest.fixture(autouse=True)
-def _openfoam():
-    from fragmodel.aero.openfoam import missing_programs
-
-    missing = missing_programs()
-    if missing:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the OpenFOAM backend is not usable: missing {missing}")
-        pytest.skip(f"OpenFOAM backend not installed: missing {missing}")
 
 
 def _cube(client, name: str) -> int:

@@ -8,15 +8,13 @@ them). About a minute and a half on the 2-core test machine (two ~20 s solver ru
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
 from tests.services.meshes import box_stl
 from tests.worker.conftest import wait_for
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("openfoam_installed")]
 
 L = 0.03
 TINY = {
@@ -33,17 +31,6 @@ TINY = {
         "poll_s": 0.5,
     },
 }
-
-
-@pytest.fixture(autouse=True)
-def _openfoam():
-    from fragmodel.aero.openfoam import missing_programs
-
-    missing = missing_programs()
-    if missing:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"CI=true but the OpenFOAM backend is not usable: missing {missing}")
-        pytest.skip(f"OpenFOAM backend not installed: missing {missing}")
 
 
 @pytest.mark.timeout(900)
