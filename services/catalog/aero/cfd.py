@@ -302,18 +302,22 @@ def record_reused_run(*, session, db: AeroDatabase, payload: dict, reuse: dict) 
     """A finished orientation job of ``db`` whose result is an earlier database's run (the same
     result blob: content-addressed, and blobs are never deleted, so deleting the earlier database
     leaves this row and its blobs intact)."""
-    now = utcnow()
-    job = Job(
+    return _add_done_job(
+        session,
         kind="cfd_orientation",
         input_hash=orientation_input_hash(db.input_hash, payload["index"]),
         payload={**payload, **{k: v for k, v in reuse.items() if k != "result_sha256"}},
-        status="done",
-        attempts=0,
         aero_database_id=db.id,
         result_sha256=reuse["result_sha256"],
-        started_at=now,
-        finished_at=now,
     )
+
+
+def _add_done_job(session, *, kind: str, input_hash: str, payload: dict, aero_database_id: int,
+                  result_sha256: str) -> Job:
+    """A job row that is finished on creation (its result taken from another database; never claimed)."""
+    now = utcnow()
+    job = Job(kind=kind, input_hash=input_hash, payload=payload, status="done", attempts=0,
+              aero_database_id=aero_database_id, result_sha256=result_sha256, started_at=now, finished_at=now)
     session.add(job)
     return job
 
@@ -358,19 +362,13 @@ def _complete_from_earlier(*, session, blobs: BlobStore, row: AeroDatabase) -> l
             mesh_sha256=donor["mesh_sha256"], mesh=donor.get("mesh"), mesh_reused_from_database=mesh_from.id
         )
         # a done mesh job referencing the blob, as a database that meshed has (nothing to run)
-        now = utcnow()
-        session.add(
-            Job(
-                kind="cfd_mesh",
-                input_hash=mesh_input_hash(row.input_hash),
-                payload={"reused_from_database": mesh_from.id},
-                status="done",
-                attempts=0,
-                aero_database_id=row.id,
-                result_sha256=donor["mesh_sha256"],
-                started_at=now,
-                finished_at=now,
-            )
+        _add_done_job(
+            session,
+            kind="cfd_mesh",
+            input_hash=mesh_input_hash(row.input_hash),
+            payload={"reused_from_database": mesh_from.id},
+            aero_database_id=row.id,
+            result_sha256=donor["mesh_sha256"],
         )
     params["cfd"] = cfd
     row.parameters = params
