@@ -121,10 +121,9 @@ S_RHO, S_A, S_ALPHA, S_BETA = 16, 17, 18, 19
 S_W00, S_W10, S_W01, S_W11, S_TM = 20, 21, 22, 23, 24
 S_MACH = 25
 S_MLO, S_MHI = 26, 27  # the lanes' Mach interval ends, mach_grid[im] and mach_grid[im + 1]
-NS = 28
-# Rows of the integer scratch array IS (NIS * KS).
-IS_BASE, IS_IM, IS_CLAMP = 0, 1, 2
-NIS = 3
+# The table offset of the lanes' cell corner 00 at Mach level im, and im, as integer-valued doubles
+S_BASE, S_IM = 28, 29
+NS = 30
 
 
 def lane_support(config, aero) -> str | None:
@@ -215,7 +214,7 @@ def _lane_fill(S, w, row, value):
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_table_front(Y, S, IS, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
+def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
     """Everything of a table lookup up to the cell, in two loops over the lanes: relative wind,
     speed, rotation matrix and body-axis direction; then the flow angles (the table lookup's
     branch-free atan2), cell index and bilinear weights (interp_coefficients' order), Mach number,
@@ -231,6 +230,9 @@ def _lane_table_front(Y, S, IS, CL, w, env, mach_grid, alpha0, dalpha, beta0, db
     m1 = mach_grid[1] if nm > 1 else m0
     mlast = mach_grid[nm - 1]
     multi = nm > 1
+    naf = float(na)
+    nbf = float(nbeta)
+    ncf = float(nc)
     for l in range(w):
         qw = Y[IQW * KS + l]
         qx = Y[IQX * KS + l]
@@ -270,34 +272,40 @@ def _lane_table_front(Y, S, IS, CL, w, env, mach_grid, alpha0, dalpha, beta0, db
         speed = S[S_SPEED * KS + l]
         beta = atan2(dy, math.sqrt(dx * dx + dz * dz))
         alpha = atan2(dz, dx)
+        # The cell indices stay integer-valued doubles: fa - floor(fa) is the scalar kernel's
+        # fa - ia exactly, and AVX2 has no packed double <-> int64 conversion or int64 multiply
+        # (with int64 indices this loop converted each lane in scalar code).
         fa = (alpha - alpha0) / dalpha
-        ia = math.floor(fa)
+        ia = np.floor(fa)
         ta = fa - ia
         # floor(fa) % na, exact for floor(fa) in [-na, 2 na) (lane_support checks the range)
-        ia = ia - na if ia >= na else ia
-        ia = ia + na if ia < 0 else ia
-        ia = min(max(ia, 0), na - 1)  # memory safety for a non-finite direction only
+        ia = ia - naf if ia >= naf else ia
+        ia = ia + naf if ia < 0.0 else ia
+        # memory safety for a non-finite direction only (a NaN fails both tests: index 0)
+        ia = ia if ia >= 0.0 else 0.0
+        ia = ia if ia <= naf - 1.0 else naf - 1.0
         fb = (beta - beta0) / dbeta
-        ib = math.floor(fb)
-        ib = min(max(ib, 0), nbeta - 2)
+        ib = np.floor(fb)
+        ib = ib if ib >= 0.0 else 0.0
+        ib = ib if ib <= nbf - 2.0 else nbf - 2.0
         tb = fb - ib
         tb = min(max(tb, 0.0), 1.0)
         S[S_W00 * KS + l] = (1.0 - ta) * (1.0 - tb)
         S[S_W10 * KS + l] = ta * (1.0 - tb)
         S[S_W01 * KS + l] = (1.0 - ta) * tb
         S[S_W11 * KS + l] = ta * tb
-        IS[IS_BASE * KS + l] = (ia * nbeta + ib) * nc
+        S[S_BASE * KS + l] = (ia * nbf + ib) * ncf
         mach = speed / S[S_A * KS + l]
         S[S_MACH * KS + l] = mach
         clamped = multi & ((mach < m0) | (mach > mlast))
         CL[l] += 1 if (clamped & (speed > 0.0)) else 0
-        IS[IS_IM * KS + l] = 0
+        S[S_IM * KS + l] = 0.0
         S[S_MLO * KS + l] = m0
         S[S_MHI * KS + l] = m1
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_mach(S, IS, w, mach_grid, na1, nbeta, nc):
+def _lane_mach(S, w, mach_grid, na1, nbeta, nc):
     """Mach interval and weight of every lane (tables with 2+ Mach values): im = #{j in 1..nm-2 :
     grid[j] < mach} (the scalar kernel's while loop), the interval's ends carried along by selects
     (no gather from the grid), then interp_coefficients' tm and clamping."""
@@ -309,25 +317,25 @@ def _lane_mach(S, IS, w, mach_grid, na1, nbeta, nc):
         gn = mach_grid[j + 1]
         for l in range(w):
             above = S[S_MACH * KS + l] > g
-            IS[IS_IM * KS + l] += 1 if above else 0
+            S[S_IM * KS + l] += 1.0 if above else 0.0
             S[S_MLO * KS + l] = g if above else S[S_MLO * KS + l]
             S[S_MHI * KS + l] = gn if above else S[S_MHI * KS + l]
-    dm = na1 * nbeta * nc
+    dm = float(na1 * nbeta * nc)
     for l in range(w):
         mach = S[S_MACH * KS + l]
-        im = IS[IS_IM * KS + l]
+        im = S[S_IM * KS + l]
         lo = S[S_MLO * KS + l]
         tm = (mach - lo) / (S[S_MHI * KS + l] - lo)
         low = mach <= m0
         high = mach >= mlast
-        im = 0 if low else (nm - 2 if high else im)
+        im = 0.0 if low else (nm - 2.0 if high else im)
         tm = 0.0 if low else (1.0 if high else tm)
         S[S_TM * KS + l] = tm
-        IS[IS_BASE * KS + l] += im * dm
+        S[S_BASE * KS + l] += im * dm
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_corners(IS, CC, CBASE, w, coefp, nm, na1, nbeta, nc):
+def _lane_corners(S, CC, CBASE, w, coefp, nm, na1, nbeta, nc):
     """Per-lane cache of the current cell's corner values: CC[(8 c + k) * KS + l] holds corner k
     (00, 10, 01, 11 at Mach level im, then at im + 1) of column c for the cell CBASE[l]. A lane
     reloads only when its cell changed (a small fraction of stages: the flow direction moves by
@@ -337,7 +345,7 @@ def _lane_corners(IS, CC, CBASE, w, coefp, nm, na1, nbeta, nc):
     db = np.uint64(nc)
     dm = np.uint64(na1 * nbeta * nc)
     for l in range(w):
-        b = IS[IS_BASE * KS + l]
+        b = S[S_BASE * KS + l]
         if b == CBASE[l]:
             continue
         CBASE[l] = b
@@ -561,9 +569,9 @@ def _lane_table_back(Y, OUT, S, P, CC, w, gravity):
                              + P[(P_II + 8) * KS + l] * rz)
 
 
-def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity):
+def _lane_derivatives_py(Y, OUT, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity):
     """:func:`fragmodel.flight.kernels.derivatives` for ``w`` lanes: Y (13 * KS) -> OUT (13 * KS), with
-    the lanes' parameters P, scratch S, IS, CB, corner cache CC/CBASE and clamp counts CL."""
+    the lanes' parameters P, scratch S, CB, corner cache CC/CBASE and clamp counts CL."""
     aero_kind = aero.kind
     coef = aero.coef
     mach_grid = aero.mach_grid
@@ -575,11 +583,11 @@ def _lane_derivatives_py(Y, OUT, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, en
     if aero_kind == K.AERO_TABLE:
         if std_atm:
             _lane_atmosphere(Y, S, w, env, environment.atm_params, environment.atm_layers)
-        _lane_table_front(Y, S, IS, CL, w, env, mach_grid, aero.alpha0, aero.dalpha, aero.beta0, aero.dbeta,
+        _lane_table_front(Y, S, CL, w, env, mach_grid, aero.alpha0, aero.dalpha, aero.beta0, aero.dbeta,
                           na1, nbeta, nc)
         if mach_grid.shape[0] > 1:
-            _lane_mach(S, IS, w, mach_grid, na1, nbeta, nc)
-        _lane_corners(IS, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
+            _lane_mach(S, w, mach_grid, na1, nbeta, nc)
+        _lane_corners(S, CC, CBASE, w, coefp, mach_grid.shape[0], na1, nbeta, nc)
         if not use_damping:
             _lane_table_back(Y, OUT, S, P, CC, w, gravity)
             return
@@ -763,10 +771,9 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     F1 = np.zeros(STATE_SIZE * KS)
     P = np.zeros(NPAR * KS)
     S = np.zeros(NS * KS)
-    IS = np.zeros(NIS * KS, dtype=np.int64)
     CB = np.zeros(max(nc, 6) * KS)
     CC = np.zeros(8 * nc * KS)
-    CBASE = np.full(kl, -1, dtype=np.int64)
+    CBASE = np.full(kl, -1.0)
     CL = np.zeros(kl, dtype=np.int64)
     FLAG = np.zeros(kl, dtype=np.int64)
     DONE = np.zeros(kl, dtype=np.int64)
@@ -837,7 +844,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             MEM[l] = i
             T0[l] = t0
             CL[l] = 0
-            CBASE[l] = -1
+            CBASE[l] = -1.0
             SL[l] = steps[i]
             if use_hist:
                 NEXTREC[l] = hist_every * (steps[i] // hist_every + 1)
@@ -857,13 +864,13 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
             break
         # ------------------------------------------------------------ one RK4 step, w lanes
         _stage(Y0, F0, YT, w, half_h)
-        _lane_derivatives(YT, K2, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
+        _lane_derivatives(YT, K2, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _stage(Y0, K2, YT, w, half_h)
-        _lane_derivatives(YT, K3, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
+        _lane_derivatives(YT, K3, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _stage(Y0, K3, YT, w, h)
-        _lane_derivatives(YT, K4, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
+        _lane_derivatives(YT, K4, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _combine(Y0, F0, K2, K3, K4, Y1, w, h)
-        _lane_derivatives(Y1, F1, w, P, S, IS, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
+        _lane_derivatives(Y1, F1, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
         _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps)
         lane_steps += w
         # ------------------------------------------------------------ events, stations, per lane
@@ -989,7 +996,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 MEM[l] = MEM[last]
                 T0[l] = T0[last]
                 CL[l] = CL[last]
-                CBASE[l] = -1
+                CBASE[l] = -1.0
                 DONE[l] = DONE[last]
                 SL[l] = SL[last]
                 NEXTX[l] = NEXTX[last]
