@@ -22,7 +22,7 @@ from fragmodel.flight import lanes as _lanes
 from fragmodel.flight import pool as _pool
 from fragmodel.flight.body import Body
 from fragmodel.flight.config import FlightConfig
-from fragmodel.flight.marshal import ChunkPlan, member_slice, prepare, run_chunk
+from fragmodel.flight.marshal import ChunkPlan, member_slice, member_take, prepare, run_chunk
 from fragmodel.flight.results import BatchResult, FlightResult
 from fragmodel.flight.state import OMEGA, POSITION, QUATERNION, VELOCITY, InitialState, pack_states
 
@@ -121,50 +121,65 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     workers = int(min(workers, max(1, n)))
     if used == "lanes":
         per_call = _LANE_CHUNK_MEMBERS if workers == 1 else max(
-            4 * int(lanes), min(_LANE_CHUNK_MEMBERS, math.ceil(n / (2 * workers))))
+            min(int(lanes), _lanes.MAX_LANES), min(_LANE_CHUNK_MEMBERS, math.ceil(n / (2 * workers))))
     else:
         per_call = _CHUNK_MEMBERS if workers == 1 else max(
             1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))
-    bounds = [(a, min(n, a + per_call)) for a in range(0, n, per_call)]
+    nchunks = max(1, math.ceil(n / per_call))
+    if workers == 1:
+        chunks = [np.arange(a, min(n, a + per_call)) for a in range(0, n, per_call)]
+    else:
+        # Interleaved (chunk j: members j, j + nchunks, ...): members that take long (a fast spin
+        # case, a large size) spread over all the chunks instead of filling the last ones, so the
+        # workers finish together (measured in the example study: docs/benchmarks.md, issue 13).
+        chunks = [np.arange(j, n, nchunks) for j in range(nchunks)]
 
-    def members(a, b):
-        return member_slice(inputs.members, a, b)
+    def members(idx):
+        if idx.size and idx[-1] - idx[0] == idx.size - 1:  # contiguous: views
+            return member_slice(inputs.members, int(idx[0]), int(idx[-1]) + 1)
+        return member_take(inputs.members, idx)
+
+    def states(idx):
+        return y0[idx[0]:idx[-1] + 1] if idx.size and idx[-1] - idx[0] == idx.size - 1 else y0[idx]
 
     bar = _pool.progress_bar(n, progress)
-    results: list[dict | None] = [None] * len(bounds)
+    results: list[dict | None] = [None] * len(chunks)
     try:
         if workers == 1:
-            for j, (a, b) in enumerate(bounds):
-                results[j] = run_chunk(y0[a:b], members(a, b), plan)
+            for j, idx in enumerate(chunks):
+                results[j] = run_chunk(states(idx), members(idx), plan)
                 if bar is not None:
-                    bar.update(b - a)
+                    bar.update(idx.size)
         elif parallel == "threads":
             from concurrent.futures import as_completed
 
             threads = _pool.shared_threads(workers)
-            futures = {threads.submit(run_chunk, y0[a:b], members(a, b), plan): j
-                       for j, (a, b) in enumerate(bounds)}
+            futures = {threads.submit(run_chunk, states(idx), members(idx), plan): j
+                       for j, idx in enumerate(chunks)}
             for fut in as_completed(futures):
                 j = futures[fut]
                 results[j] = fut.result()
                 if bar is not None:
-                    a, b = bounds[j]
-                    bar.update(b - a)
+                    bar.update(chunks[j].size)
         else:
             from concurrent.futures import as_completed
             from concurrent.futures.process import BrokenProcessPool
 
+            if _pool.pool_start_method(workers) == "fork":
+                # Load (or compile) this kernel here before the pool forks, so that the workers
+                # inherit it: otherwise each of them loads it from numba's cache on its first
+                # chunk (~0.3-0.5 s each, measured in the example study; docs/benchmarks.md).
+                run_chunk(y0[:0], member_slice(inputs.members, 0, 0), plan)
             for attempt in range(2):
                 pool = _pool.shared_pool(workers)
                 try:
-                    futures = {pool.submit(run_chunk, y0[a:b], members(a, b), plan): j
-                               for j, (a, b) in enumerate(bounds) if results[j] is None}
+                    futures = {pool.submit(run_chunk, states(idx), members(idx), plan): j
+                               for j, idx in enumerate(chunks) if results[j] is None}
                     for fut in as_completed(futures):
                         j = futures[fut]
                         results[j] = fut.result()
                         if bar is not None:
-                            a, b = bounds[j]
-                            bar.update(b - a)
+                            bar.update(chunks[j].size)
                     break
                 except BrokenProcessPool:
                     # a worker died (e.g. killed): replace the pool once and fly what is missing
@@ -175,10 +190,14 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
             bar.close()
 
     done = [r for r in results if r is not None]
-    assert len(done) == len(bounds), "every chunk flown"
+    assert len(done) == len(chunks), "every chunk flown"
+    order = np.concatenate(chunks)  # member index of each concatenated row
 
     def cat(key):
-        return np.concatenate([r[key] for r in done])
+        rows = np.concatenate([r[key] for r in done])
+        out = np.empty_like(rows)
+        out[order] = rows
+        return out
 
     y = cat("y")
     st = cat("st_out")
@@ -188,7 +207,10 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
                       "table outside its Mach range (end values used)", MachClampWarning, stacklevel=2)
     histories = None
     if config.history_every > 0:
-        histories = [h for r in done for h in r["histories"]]
+        histories = [None] * n
+        for idx, r in zip(chunks, done, strict=True):
+            for m, h in zip(idx, r["histories"], strict=True):
+                histories[m] = h
     return BatchResult(
         stop_code=cat("status"), time_s=cat("t"), position_m=y[:, POSITION].copy(),
         velocity_m_s=y[:, VELOCITY].copy(), quaternion=y[:, QUATERNION].copy(),

@@ -181,6 +181,11 @@ def member_slice(members: K.Members, a: int, b: int) -> K.Members:
     return K.Members(*(v[a:b] for v in members))
 
 
+def member_take(members: K.Members, idx: np.ndarray) -> K.Members:
+    """The members at the indices ``idx`` (copies)."""
+    return K.Members(*(np.ascontiguousarray(v[idx]) for v in members))
+
+
 def member_state(y0: np.ndarray, n_stations: int, history_rows: int) -> K.MemberState:
     """Fresh per-member work and output arrays for initial states ``y0`` (n, 13) (copied)."""
     n = y0.shape[0]
