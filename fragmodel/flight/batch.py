@@ -127,7 +127,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
             1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))
     nchunks = max(1, math.ceil(n / per_call))
     if workers == 1:
-        chunks = [np.arange(a, min(n, a + per_call)) for a in range(0, n, per_call)]
+        # (no members: one empty chunk, so that the result has its shapes)
+        chunks = [np.arange(a, min(n, a + per_call)) for a in range(0, n, per_call)] or [np.arange(0)]
     else:
         # Interleaved (chunk j: members j, j + nchunks, ...): members that take long (a fast spin
         # case, a large size) spread over all the chunks instead of filling the last ones, so the

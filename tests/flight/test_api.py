@@ -77,6 +77,18 @@ def test_bad_batch_inputs(fragment_body):
                   FlightConfig(stops=STOP, rate_damping=True))
 
 
+@pytest.mark.parametrize("kernel", ["lanes", "scalar"])
+def test_an_empty_batch_gives_empty_results(fragment_body, kernel):
+    """No members is not an error: every per-member array comes back with 0 rows (it used to
+    raise numpy's 'need at least one array to concatenate')."""
+    cfg = FlightConfig(stops=STOP, drift_stations_m=(20.0,), history_every=10)
+    res = fly_batch(fragment_body, table_from_field(linear_field()), np.zeros((0, STATE_SIZE)), cfg,
+                    kernel=kernel)
+    assert res.kernel == kernel
+    assert res.position_m.shape == (0, 3) and res.steps.shape == (0,) and res.station_drift_m.shape == (0, 1)
+    assert res.histories == []
+
+
 @pytest.mark.slow
 def test_results_do_not_depend_on_chunking_or_processes(fragment_body):
     table = table_from_field(linear_field())
