@@ -10,8 +10,14 @@ other work hits both alike; medians of wall and process CPU time (the steadier f
 machine). Each tree has its own numba cache directory. The members' results are compared too:
 the kernels' flow angles differ in the last bits, so distances differ at rounding level.
 
+``--study`` also runs the example study (``make demo``: ``fragmodel study
+examples/report-study.toml``, default workers) in each tree, interleaved: the baseline with
+``FRAGMODEL_FLIGHT_KERNEL=scalar`` (the issue's "today"), this tree with its default (lanes) and
+with the scalar kernel; the figure is the summary's ``runtime.integration_wall_s``.
+
     .venv/bin/python bench/bench_vs_rev.py --runs 5
     .venv/bin/python bench/bench_vs_rev.py --baseline 091282e --runs 5 --json out.json
+    .venv/bin/python bench/bench_vs_rev.py --runs 5 --study
 """
 
 from __future__ import annotations
@@ -65,13 +71,51 @@ def _run(tree: Path, cache: Path, kernel: str, n: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+STUDY = "from fragmodel.cli import main; raise SystemExit(main())"
+
+
+def _study(tree: Path, cache: Path, kernel: str, out: Path) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(cache), FRAGMODEL_FLIGHT_KERNEL=kernel)
+    subprocess.run([sys.executable, "-c", STUDY, "study", "examples/report-study.toml", "--out", str(out),
+                    "--no-progress"], cwd=tree, env=env, capture_output=True, text=True, check=True)
+    rt = json.loads((out / "summary.json").read_text())["runtime"]
+    return {"integration": rt["integration_wall_s"], "wall": rt["wall_s"], "steps": rt["steps"]}
+
+
+def study(base: Path, tmp: Path, caches: dict, runs: int) -> dict:
+    cases = [("baseline, scalar kernel", base, "scalar"), ("this tree, scalar kernel", ROOT, "scalar"),
+             ("this tree, lanes (default)", ROOT, "lanes")]
+    rows: dict[str, list[dict]] = {name: [] for name, _, _ in cases}
+    for _name, tree, kernel in cases:  # first run of each: compile / fill the cache, not counted
+        _study(tree, caches[str(tree)], kernel, tmp / "study-warm")
+    for r in range(runs):
+        for name, tree, kernel in cases:
+            rows[name].append(_study(tree, caches[str(tree)], kernel, tmp / f"study-{r}"))
+        print(f"study run {r + 1}/{runs} done, load {os.getloadavg()[0]:.1f}", file=sys.stderr)
+    print(f"\n## example study (make demo), default workers, {runs} interleaved runs")
+    print("| case | integration median (runs) | study wall median | vs baseline |")
+    print("|---|---|---|---|")
+    ref = statistics.median(x["integration"] for x in rows[cases[0][0]])
+    out = {}
+    for name, xs in rows.items():
+        i = statistics.median(x["integration"] for x in xs)
+        w = statistics.median(x["wall"] for x in xs)
+        out[name] = dict(integration_s=i, study_wall_s=w, integration_runs=[x["integration"] for x in xs],
+                         steps=xs[0]["steps"])
+        runs_s = ", ".join(f"{x['integration']:.2f}" for x in xs)
+        print(f"| {name} | {i:.2f} s ({runs_s}) | {w:.1f} s | {ref / i:.2f}x |")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="git revision to compare against")
     ap.add_argument("--runs", type=int, default=5, help="interleaved runs per case (median)")
     ap.add_argument("--n", type=int, default=100, help="trajectories (default 100, the report's)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
+    ap.add_argument("--study", action="store_true", help="also the example study (make demo) in each tree")
     args = ap.parse_args(argv)
+    study_out = None
 
     with tempfile.TemporaryDirectory(prefix="bench-rev-") as tmp:
         tmp = Path(tmp)
@@ -89,6 +133,8 @@ def main(argv=None) -> int:
                 for name, tree, kernel in cases:
                     rows[name].append(_run(tree, caches[str(tree)], kernel, args.n))
                 print(f"run {r + 1}/{args.runs} done, load {os.getloadavg()[0]:.1f}", file=sys.stderr)
+            if args.study:
+                study_out = study(base, tmp, caches, max(3, args.runs))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
 
@@ -117,6 +163,8 @@ def main(argv=None) -> int:
     if args.json:
         out["distance_rel_diff_max"] = float(rel.max())
         out["identical_steps"] = same_steps
+        if study_out is not None:
+            out["study"] = study_out
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0
 
