@@ -120,8 +120,9 @@ S_DX, S_DY, S_DZ = 13, 14, 15
 S_RHO, S_A, S_ALPHA, S_BETA = 16, 17, 18, 19
 S_W00, S_W10, S_W01, S_W11, S_TM = 20, 21, 22, 23, 24
 S_MACH = 25
-S_MLO, S_MHI = 26, 27  # the lanes' Mach interval ends, mach_grid[im] and mach_grid[im + 1]
-# The table offset of the lanes' cell corner 00 at Mach level im, and im, as integer-valued doubles
+S_MLO, S_MHI = 26, 27  # the lanes' Mach interval ends, mach_grid[im] and mach_grid[im + 1] (kept)
+# The table offset of the lanes' cell corner 00 at Mach level im, and im (kept between
+# derivatives, see _lane_mach), as integer-valued doubles
 S_BASE, S_IM = 28, 29
 NS = 30
 
@@ -217,8 +218,8 @@ def _lane_fill(S, w, row, value):
 def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
     """Everything of a table lookup up to the cell, in two loops over the lanes: relative wind,
     speed, rotation matrix and body-axis direction; then the flow angles (the table lookup's
-    branch-free atan2), cell index and bilinear weights (interp_coefficients' order), Mach number,
-    the start of its interval (refined by :func:`_lane_mach`) and the clamp count. Formerly three
+    branch-free atan2), cell index and bilinear weights (interp_coefficients' order), Mach number
+    and the clamp count (the Mach interval is :func:`_lane_mach`'s). Formerly three
     loops (front, angles, cell) and a separate clamp count: the angles stay in registers now
     (measured: one loop for all of it was slower, its body too long for iterations to overlap)."""
     wx = env[K.ENV_WX]
@@ -227,7 +228,6 @@ def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta,
     nm = mach_grid.shape[0]
     na = na1 - 1
     m0 = mach_grid[0]
-    m1 = mach_grid[1] if nm > 1 else m0
     mlast = mach_grid[nm - 1]
     multi = nm > 1
     naf = float(na)
@@ -299,27 +299,45 @@ def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta,
         S[S_MACH * KS + l] = mach
         clamped = multi & ((mach < m0) | (mach > mlast))
         CL[l] += 1 if (clamped & (speed > 0.0)) else 0
-        S[S_IM * KS + l] = 0.0
-        S[S_MLO * KS + l] = m0
-        S[S_MHI * KS + l] = m1
+
+
+@nb.njit(inline="always", **_LANE_LEAF)
+def _interval_holds(S, l, top):
+    """Whether lane l's kept Mach interval S_IM is still #{j in 1..nm-2 : mach > grid[j]}."""
+    mach = S[S_MACH * KS + l]
+    im = S[S_IM * KS + l]
+    return ((im == 0.0) | (S[S_MLO * KS + l] < mach)) & ((im == top) | (not (S[S_MHI * KS + l] < mach)))
 
 
 @nb.njit(**_LANE_LEAF)
 def _lane_mach(S, w, mach_grid, na1, nbeta, nc):
     """Mach interval and weight of every lane (tables with 2+ Mach values): im = #{j in 1..nm-2 :
-    grid[j] < mach} (the scalar kernel's while loop), the interval's ends carried along by selects
-    (no gather from the grid), then interp_coefficients' tm and clamping."""
+    mach > grid[j]} (the scalar kernel's while loop), then interp_coefficients' tm and clamping.
+
+    Each lane keeps its last interval (S_IM and its ends S_MLO = grid[im], S_MHI = grid[im + 1];
+    the Mach number moves slowly, so it rarely changes): one vector pass checks that the count is
+    still im (mach > grid[im] unless im = 0, not mach > grid[im + 1] unless im = nm - 2; a NaN
+    fails the first test unless im = 0, as it counts 0), and only lanes whose check fails count
+    again. Any consistent (im, ends) triple is a valid start: a lane moved or refilled keeps the
+    one it finds. Formerly nm - 2 passes over the lanes per derivative (10 for a 12-Mach table)."""
     nm = mach_grid.shape[0]
     m0 = mach_grid[0]
     mlast = mach_grid[nm - 1]
-    for j in range(1, nm - 1):
-        g = mach_grid[j]
-        gn = mach_grid[j + 1]
+    top = nm - 2.0
+    bad = 0
+    for l in range(w):
+        bad += 0 if _interval_holds(S, l, top) else 1
+    if bad:
         for l in range(w):
-            above = S[S_MACH * KS + l] > g
-            S[S_IM * KS + l] += 1.0 if above else 0.0
-            S[S_MLO * KS + l] = g if above else S[S_MLO * KS + l]
-            S[S_MHI * KS + l] = gn if above else S[S_MHI * KS + l]
+            if _interval_holds(S, l, top):
+                continue
+            mach = S[S_MACH * KS + l]
+            k = 0
+            for j in range(1, nm - 1):
+                k += 1 if mach > mach_grid[j] else 0
+            S[S_IM * KS + l] = float(k)
+            S[S_MLO * KS + l] = mach_grid[k]
+            S[S_MHI * KS + l] = mach_grid[k + 1]
     dm = float(na1 * nbeta * nc)
     for l in range(w):
         mach = S[S_MACH * KS + l]
@@ -786,6 +804,9 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     if not std_atm:
         _lane_fill(S, kl, S_RHO, rho_c)
         _lane_fill(S, kl, S_A, a_c)
+    if aero.mach_grid.shape[0] > 1:  # every lane's Mach interval starts as (0, grid[0], grid[1])
+        _lane_fill(S, kl, S_MLO, aero.mach_grid[0])
+        _lane_fill(S, kl, S_MHI, aero.mach_grid[1])
 
     cbuf = np.zeros(max(nc, 6))
     y0 = np.empty(STATE_SIZE)

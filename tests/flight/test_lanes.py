@@ -142,6 +142,29 @@ def test_size_scaling_equals(fragment_body):
     _compare(fragment_body, TABLE, y, FlightConfig(stops=T_SHORT, drift_stations_m=(2.0,)), scale=scale)
 
 
+def test_many_mach_values_crossed_in_flight(fragment_body):
+    """The kept per-lane Mach interval (lanes._lane_mach): a 9-Mach table, members slowing from
+    Mach 7.3 through every grid value to below the table, others starting inside or below it,
+    one whose state overflows (a NaN Mach number in its lane); bit for bit the scalar kernel's
+    interval search, with lanes refilled and compacted (3 lanes for 11 members)."""
+    grid = (1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.5)
+    base = table_from_field(linear_field(seed=5), step_deg=10.0, mach=grid)
+    rng = np.random.default_rng(3)
+    coef = base.coefficients * np.linspace(1.4, 0.7, 9)[:, None, None, None]
+    coef = coef + 0.05 * rng.standard_normal(coef.shape)
+    table = CoefficientTable(base.mach, base.alpha_deg, base.beta_deg, coef, base.reference_area_m2,
+                             base.reference_length_m)
+    y = _states(11)
+    y[3, 3] = 1500.0  # starts inside the table
+    y[6, 3] = 300.0  # starts below it
+    y[8, 10:13] = 1e160  # overflows in its first step: stop "failed" after 0 steps
+    cfg = FlightConfig(stops=StopConditions(speed_m_s=250.0, time_s=0.4))
+    scale = np.full(11, 0.05)  # a 2 mm fragment: slows through the whole Mach range in ~3,000 steps
+    ref = _compare(fragment_body, table, y, cfg, scale=scale, lanes=(3, 32))
+    assert list(ref.stop_reason).count("speed") >= 9 and ref.stop_reason[8] == "failed"
+    assert np.all(ref.mach_clamped_evaluations[[0, 1, 2, 4]] > 0), "members must leave the table at the end"
+
+
 def test_stops_at_the_start_failures_and_stations_at_the_start(fragment_body):
     """A member already past its stop condition, one whose state overflows (stop "failed"), one
     starting exactly on a drift station, mixed with ordinary members: the lane refills around them."""
