@@ -216,12 +216,13 @@ def _lane_fill(S, w, row, value):
 
 @nb.njit(**_LANE_LEAF)
 def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta, na1, nbeta, nc):
-    """Everything of a table lookup up to the cell, in two loops over the lanes: relative wind,
-    speed, rotation matrix and body-axis direction; then the flow angles (the table lookup's
-    branch-free atan2), cell index and bilinear weights (interp_coefficients' order), Mach number
-    and the clamp count (the Mach interval is :func:`_lane_mach`'s). Formerly three
-    loops (front, angles, cell) and a separate clamp count: the angles stay in registers now
-    (measured: one loop for all of it was slower, its body too long for iterations to overlap)."""
+    """Everything of a table lookup up to the cell, in three loops over the lanes: relative wind,
+    speed, rotation matrix and body-axis direction; the flow angles (the table lookup's
+    branch-free atan2); cell index and bilinear weights (interp_coefficients' order), Mach number
+    and the clamp count (the Mach interval is :func:`_lane_mach`'s). One loop for all of it was
+    slower (its body too long for iterations to overlap); the angles in their own loop, with their
+    two chains of divisions, measured 1.04x over angles and cell in one loop on a Zen 3 host
+    (docs/benchmarks.md; on the Zen 4 host three loops had measured the same as two)."""
     wx = env[K.ENV_WX]
     wy = env[K.ENV_WY]
     wz = env[K.ENV_WZ]
@@ -269,9 +270,12 @@ def _lane_table_front(Y, S, CL, w, env, mach_grid, alpha0, dalpha, beta0, dbeta,
         dx = S[S_DX * KS + l]
         dy = S[S_DY * KS + l]
         dz = S[S_DZ * KS + l]
+        S[S_BETA * KS + l] = atan2(dy, math.sqrt(dx * dx + dz * dz))
+        S[S_ALPHA * KS + l] = atan2(dz, dx)
+    for l in range(w):
         speed = S[S_SPEED * KS + l]
-        beta = atan2(dy, math.sqrt(dx * dx + dz * dz))
-        alpha = atan2(dz, dx)
+        beta = S[S_BETA * KS + l]
+        alpha = S[S_ALPHA * KS + l]
         # The cell indices stay integer-valued doubles: fa - floor(fa) is the scalar kernel's
         # fa - ia exactly, and AVX2 has no packed double <-> int64 conversion or int64 multiply
         # (with int64 indices this loop converted each lane in scalar code).
