@@ -169,7 +169,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
             if _pool.pool_start_method(workers) == "fork":
                 # Load (or compile) this kernel here before the pool forks, so that the workers
                 # inherit it: otherwise each of them loads it from numba's cache on its first
-                # chunk (~0.3-0.5 s each, measured in the example study; docs/benchmarks.md).
+                # chunk, inside the batch's time (measured in the example study: docs/benchmarks.md,
+                # issue 13).
                 run_chunk(y0[:0], member_slice(inputs.members, 0, 0), plan)
             for attempt in range(2):
                 pool = _pool.shared_pool(workers)
