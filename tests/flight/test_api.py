@@ -259,7 +259,9 @@ def test_a_caller_owned_progress_bar_is_advanced_and_left_open(fragment_body):
             self.closed = True
 
     bar = Bar()
-    cfg = FlightConfig(stops=STOP)
+    # a time stop: without aerodynamics the horizontal-speed STOP is never reached, and the
+    # members flew to the 20-million-step limit (25 s of the suite for a test of a counter)
+    cfg = FlightConfig(stops=StopConditions(time_s=1e-3))
     fly_batch(fragment_body, NoAero(), _states(5), cfg, workers=1, progress=bar)
     fly_batch(fragment_body, NoAero(), _states(3), cfg, workers=1, progress=bar)
     assert bar.n == 8 and not bar.closed, f"bar advanced by {bar.n} (expected 8), closed={bar.closed}"
