@@ -22,7 +22,7 @@ from fragmodel.flight import lanes as _lanes
 from fragmodel.flight import pool as _pool
 from fragmodel.flight.body import Body
 from fragmodel.flight.config import FlightConfig
-from fragmodel.flight.marshal import ChunkPlan, member_slice, member_take, prepare, run_chunk
+from fragmodel.flight.marshal import ChunkPlan, member_rows, member_slice, prepare, run_chunk
 from fragmodel.flight.results import BatchResult, FlightResult
 from fragmodel.flight.state import OMEGA, POSITION, QUATERNION, VELOCITY, InitialState, pack_states
 
@@ -126,37 +126,34 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         per_call = _CHUNK_MEMBERS if workers == 1 else max(
             1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))
     nchunks = max(1, math.ceil(n / per_call))
+    # a chunk's rows: a slice (views) on one worker, else interleaved (chunk j: members j,
+    # j + nchunks, ...) so that members that take long (a fast spin case, a large size) spread over
+    # all the chunks instead of filling the last ones and the workers finish together (measured in
+    # the example study: docs/benchmarks.md, issue 13); no members: one empty chunk, so that the
+    # result has its shapes
+    parts: list[slice | np.ndarray]
     if workers == 1:
-        # (no members: one empty chunk, so that the result has its shapes)
-        chunks = [np.arange(a, min(n, a + per_call)) for a in range(0, n, per_call)] or [np.arange(0)]
+        parts = [slice(a, min(n, a + per_call)) for a in range(0, n, per_call)] or [slice(0, 0)]
     else:
-        # Interleaved (chunk j: members j, j + nchunks, ...): members that take long (a fast spin
-        # case, a large size) spread over all the chunks instead of filling the last ones, so the
-        # workers finish together (measured in the example study: docs/benchmarks.md, issue 13).
-        chunks = [np.arange(j, n, nchunks) for j in range(nchunks)]
+        parts = [np.arange(j, n, nchunks) for j in range(nchunks)]
+    chunks = [np.arange(n)[p] for p in parts]  # member indices of each chunk
 
-    def members(idx):
-        if idx.size and idx[-1] - idx[0] == idx.size - 1:  # contiguous: views
-            return member_slice(inputs.members, int(idx[0]), int(idx[-1]) + 1)
-        return member_take(inputs.members, idx)
-
-    def states(idx):
-        return y0[idx[0]:idx[-1] + 1] if idx.size and idx[-1] - idx[0] == idx.size - 1 else y0[idx]
+    def chunk_args(j):
+        return y0[parts[j]], member_rows(inputs.members, parts[j]), plan
 
     bar = _pool.progress_bar(n, progress)
     results: list[dict | None] = [None] * len(chunks)
     try:
         if workers == 1:
             for j, idx in enumerate(chunks):
-                results[j] = run_chunk(states(idx), members(idx), plan)
+                results[j] = run_chunk(*chunk_args(j))
                 if bar is not None:
                     bar.update(idx.size)
         elif parallel == "threads":
             from concurrent.futures import as_completed
 
             threads = _pool.shared_threads(workers)
-            futures = {threads.submit(run_chunk, states(idx), members(idx), plan): j
-                       for j, idx in enumerate(chunks)}
+            futures = {threads.submit(run_chunk, *chunk_args(j)): j for j in range(len(chunks))}
             for fut in as_completed(futures):
                 j = futures[fut]
                 results[j] = fut.result()
@@ -175,8 +172,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
             for attempt in range(2):
                 pool = _pool.shared_pool(workers)
                 try:
-                    futures = {pool.submit(run_chunk, states(idx), members(idx), plan): j
-                               for j, idx in enumerate(chunks) if results[j] is None}
+                    futures = {pool.submit(run_chunk, *chunk_args(j)): j
+                               for j in range(len(chunks)) if results[j] is None}
                     for fut in as_completed(futures):
                         j = futures[fut]
                         results[j] = fut.result()

@@ -24,7 +24,7 @@ from fragmodel.flight.config import EnvironmentConfig, FlightConfig, IntegratorC
 from fragmodel.flight.state import STATE_SIZE
 
 __all__ = ["AeroModelArrays", "KernelInputs", "ChunkPlan", "aero_arrays", "environment_arrays",
-           "integrator_array", "stop_array", "integration_arrays", "prepare", "member_slice",
+           "integrator_array", "stop_array", "integration_arrays", "prepare", "member_rows", "member_slice",
            "run_chunk"]
 
 HISTORY_CHUNK_ROWS = 2048  # history rows per member and scalar-kernel call (the call then resumes)
@@ -176,14 +176,14 @@ def prepare(body: Body, aero, config: FlightConfig, n: int, scale) -> KernelInpu
                         integration_arrays(config))
 
 
+def member_rows(members: K.Members, rows) -> K.Members:
+    """The members at ``rows``: a slice (views) or an integer index array (C-contiguous copies)."""
+    return K.Members(*(v[rows] for v in members))
+
+
 def member_slice(members: K.Members, a: int, b: int) -> K.Members:
     """Members ``a`` to ``b - 1`` (views)."""
-    return K.Members(*(v[a:b] for v in members))
-
-
-def member_take(members: K.Members, idx: np.ndarray) -> K.Members:
-    """The members at the indices ``idx`` (copies)."""
-    return K.Members(*(np.ascontiguousarray(v[idx]) for v in members))
+    return member_rows(members, slice(a, b))
 
 
 def member_state(y0: np.ndarray, n_stations: int, history_rows: int) -> K.MemberState:
