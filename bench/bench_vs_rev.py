@@ -18,6 +18,7 @@ with the scalar kernel; the figure is the summary's ``runtime.integration_wall_s
     .venv/bin/python bench/bench_vs_rev.py --runs 5
     .venv/bin/python bench/bench_vs_rev.py --baseline 091282e --runs 5 --json out.json
     .venv/bin/python bench/bench_vs_rev.py --runs 5 --study
+    .venv/bin/python bench/bench_vs_rev.py --runs 5 --study --previous HEAD   # a change's effect too
 """
 
 from __future__ import annotations
@@ -82,9 +83,11 @@ def _study(tree: Path, cache: Path, kernel: str, out: Path) -> dict:
     return {"integration": rt["integration_wall_s"], "wall": rt["wall_s"], "steps": rt["steps"]}
 
 
-def study(base: Path, tmp: Path, caches: dict, runs: int) -> dict:
+def study(base: Path, tmp: Path, caches: dict, runs: int, previous: tuple[str, Path] | None = None) -> dict:
     cases = [("baseline, scalar kernel", base, "scalar"), ("this tree, scalar kernel", ROOT, "scalar"),
              ("this tree, lanes (default)", ROOT, "lanes")]
+    if previous is not None:  # another revision's default, to see one change's effect in the same run
+        cases.insert(2, (f"{previous[0]}, lanes (default)", previous[1], "lanes"))
     rows: dict[str, list[dict]] = {name: [] for name, _, _ in cases}
     for _name, tree, kernel in cases:  # first run of each: compile / fill the cache, not counted
         _study(tree, caches[str(tree)], kernel, tmp / "study-warm")
@@ -114,6 +117,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=100, help="trajectories (default 100, the report's)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures to FILE")
     ap.add_argument("--study", action="store_true", help="also the example study (make demo) in each tree")
+    ap.add_argument("--previous", metavar="REV", help="with --study: also the study in REV (its default "
+                    "kernel), e.g. the commit before a change")
     args = ap.parse_args(argv)
     study_out = None
 
@@ -122,10 +127,17 @@ def main(argv=None) -> int:
         base = tmp / "baseline"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(base),
                         args.baseline], check=True)
+        prev = None
+        if args.previous:
+            prev = tmp / "previous"
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(prev),
+                            args.previous], check=True)
         try:
             cases = [("baseline scalar", base, "scalar"), ("baseline lanes", base, "lanes"),
                      ("this tree scalar", ROOT, "scalar"), ("this tree lanes", ROOT, "lanes")]
             caches = {str(base): tmp / "cache-base", str(ROOT): tmp / "cache-here"}
+            if prev is not None:
+                caches[str(prev)] = tmp / "cache-previous"
             rows: dict[str, list[dict]] = {name: [] for name, _, _ in cases}
             for _name, tree, kernel in cases:  # compile once into each tree's own cache
                 _run(tree, caches[str(tree)], kernel, 2)
@@ -134,9 +146,13 @@ def main(argv=None) -> int:
                     rows[name].append(_run(tree, caches[str(tree)], kernel, args.n))
                 print(f"run {r + 1}/{args.runs} done, load {os.getloadavg()[0]:.1f}", file=sys.stderr)
             if args.study:
-                study_out = study(base, tmp, caches, max(3, args.runs))
+                study_out = study(base, tmp, caches, max(3, args.runs),
+                                  None if prev is None else (args.previous, prev))
         finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)], check=False)
+            for tree in (base, prev):
+                if tree is not None:
+                    subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+                                   check=False)
 
     import numpy as np
 

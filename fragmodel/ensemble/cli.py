@@ -37,9 +37,8 @@ Example (the whole of section 5, `make demo`):
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory (created; files overwritten)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="processes for the trajectory integrations (default: all local cores for "
-                        "batches over 16 members; if the pool would have to be spawned rather than "
-                        "forked, only when a timed pilot says it pays off)")
+                   help="cores (threads) for the trajectory integrations (default: all local "
+                        "cores for batches over 16 members, one for smaller ones)")
     p.add_argument("--json", action="store_true",
                    help="print summary.json to stdout instead of a short summary")
     p.add_argument("--no-progress", action="store_true",

@@ -69,11 +69,10 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         Members per lane group of the lane kernel (None: ``lanes.DEFAULT_LANES``).
     parallel : None, "threads" or "processes"
         How ``workers > 1`` run: threads of this process (both kernels release the GIL; one
-        table and one copy of the inputs) or the shared process pool (started once per process
-        and reused, :func:`shutdown_pool` ends it). None: the process pool when it is running or
-        can fork (as fast as threads, measured in docs/benchmarks.md issue 13), threads when it
-        would have to be spawned (a multi-threaded caller: 3-4 s to start a spawned pool) or
-        cannot be started (a daemonic process).
+        table and one copy of the inputs, nothing pickled) or the shared process pool (started
+        once per process and reused, :func:`shutdown_pool` ends it). None: threads (measured
+        faster than the process pool for both kernels: the pool pickles the table and the
+        results of every chunk; docs/benchmarks.md, issue 13).
 
     Returns
     -------
@@ -112,16 +111,19 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
     if parallel is None:
-        # a daemonic process (e.g. a Celery prefork child) may not start children: threads
-        forkable = not daemon and _pool.pool_start_method(int(min(workers, max(1, n)))) in ("running", "fork")
-        parallel = "processes" if forkable else "threads"
+        parallel = "threads"
     if workers > 1 and daemon and parallel == "processes":
         raise ValueError("workers > 1 with processes is not possible inside a daemonic process (e.g. a "
                          "Celery worker child); use workers=1 or parallel='threads'")
     workers = int(min(workers, max(1, n)))
     if used == "lanes":
+        # threads: one chunk per worker up to _LANE_CHUNK_MEMBERS, so that the lanes refill within
+        # a chunk for longer and a batch has one masked tail per worker (measured in the example
+        # study, docs/benchmarks.md issue 13); processes: two per worker, as before
+        chunks_per_worker = 1 if parallel == "threads" else 2
         per_call = _LANE_CHUNK_MEMBERS if workers == 1 else max(
-            min(int(lanes), _lanes.MAX_LANES), min(_LANE_CHUNK_MEMBERS, math.ceil(n / (2 * workers))))
+            min(int(lanes), _lanes.MAX_LANES),
+            min(_LANE_CHUNK_MEMBERS, math.ceil(n / (chunks_per_worker * workers))))
     else:
         per_call = _CHUNK_MEMBERS if workers == 1 else max(
             1, min(_CHUNK_MEMBERS, math.ceil(n / (4 * workers))))

@@ -3,7 +3,7 @@
 
 A :class:`BatchResult` is built from parts and cut into parts without losing anything:
 ``BatchResult.concat([r.slice(0, k), r.slice(k, len(r))])`` equals ``r`` member for member
-(a study flies a timed pilot and then the rest, and flies several cases in one batch).
+(e.g. a batch flown in parts, or several cases flown in one batch and cut apart).
 """
 
 from __future__ import annotations

@@ -32,8 +32,8 @@ def test_member_flown_alone_is_identical(spec, full):
         assert all(np.array_equal(h[k], g[k]) for k in h), "histories identical too"
 
 
-def test_batch_order_processes_and_extension(spec, full):
-    rev = run_members(spec, [5, 3, 1], workers=2)  # a process pool, another order
+def test_batch_order_workers_and_extension(spec, full):
+    rev = run_members(spec, [5, 3, 1], workers=2)  # two threads, another order
     assert same_columns(rev, full.take([5, 3, 1])) == []
     ext = run_members(spec.with_(n=9), [6, 7, 8], workers=1)
     whole = run_members(spec.with_(n=9), workers=1)
@@ -79,45 +79,28 @@ def test_parquet_and_csv_round_trip(full, tmp_path):
     assert float(rows[1]["initial_quaternion_w"]) == res["initial_quaternion"][1, 0]
 
 
-def test_study_pilot_then_pool_gives_the_same_members(spec, full):
-    """The study's process choice (pilot in-process, rest in a pool) does not change any member."""
-    from fragmodel.ensemble.run import RunInfo
-    from fragmodel.ensemble.spec import sample_members
-    from fragmodel.ensemble.study import ParallelPolicy, _fly
-    from fragmodel.flight import Body
-
-    states, _ = sample_members(spec, np.arange(6))
-    decisions = []
-    body = Body.from_mass_properties(spec.fragment.mass)
-    res = _fly(body, spec.aero, states, spec.config, None, None, False, RunInfo(), decisions, "test",
-               ParallelPolicy(pool_start_s=0.0, pilot_members=2))
-    assert decisions[0]["workers"] == 2, decisions
-    assert np.array_equal(res.position_m, full["final_position_m"])
-    assert np.array_equal(res.omega_body_rad_s, full["final_omega_body_rad_s"])
-    assert len(res.histories) == 6
-    assert np.array_equal(res.histories[4][:, 11:14], full.histories[4]["omega_body_rad_s"])
-
-
-def test_study_default_uses_all_cores_when_the_pool_forks(spec, full, monkeypatch):
-    """Without --workers a batch over the pilot size uses every core when the pool can fork (or
-    is running); a pool that would have to be spawned goes through the timed pilot instead."""
+def test_study_uses_all_cores_above_the_small_batch_size_with_the_same_members(spec, full, monkeypatch):
+    """Without --workers a batch over ``pilot_members`` flies on every core (fly_batch's threads:
+    no pool to start), a smaller one or a one-core machine on one; no member changes."""
     from fragmodel.ensemble import study
     from fragmodel.ensemble.run import RunInfo
     from fragmodel.ensemble.spec import sample_members
     from fragmodel.ensemble.study import policy as study_policy
-    from fragmodel.flight import Body, pool
+    from fragmodel.flight import Body
 
     states, _ = sample_members(spec, np.arange(6))
     body = Body.from_mass_properties(spec.fragment.mass)
-    monkeypatch.setattr(study_policy, "cores", lambda: 2)
-    policy = study.ParallelPolicy(pilot_members=2)
-    for method, expect in (("fork", 2), ("running", 2), ("spawn", 1)):
-        monkeypatch.setattr(pool, "pool_start_method", lambda w, m=method: m)
+    for cores, pilot, expect in ((2, 2, (2, "threads")), (2, 6, (1, "small")), (1, 2, (1, "one core"))):
+        monkeypatch.setattr(study_policy, "cores", lambda c=cores: c)
         decisions = []
         res = study._fly(body, spec.aero, states, spec.config, None, None, False, RunInfo(), decisions,
-                         "t", policy)
-        assert decisions[0]["workers"] == expect, (method, decisions)
-        assert np.array_equal(res.position_m, full["final_position_m"]), method
+                         "t", study.ParallelPolicy(pilot_members=pilot))
+        assert (decisions[0]["workers"], decisions[0]["reason"]) == expect, (cores, pilot, decisions)
+        assert np.array_equal(res.position_m, full["final_position_m"]), decisions
+        assert np.array_equal(res.omega_body_rad_s, full["final_omega_body_rad_s"]), decisions
+        assert len(res.histories) == 6
+        assert np.array_equal(res.histories[4][:, 11:14], full.histories[4]["omega_body_rad_s"]), decisions
+        assert res.parallel == ("threads" if expect[0] == 2 else "none"), res.parallel
 
 
 def test_exports_to_memory_are_the_file_bytes(full, tmp_path):

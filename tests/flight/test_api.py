@@ -245,8 +245,8 @@ def test_process_pool_is_reused_and_replaced_when_broken(fragment_body):
 
 
 def test_a_caller_owned_progress_bar_is_advanced_and_left_open(fragment_body):
-    """A study flies a pilot and then the rest of a batch under one bar of n members: fly_batch
-    advances a bar it is given by the members it flies and does not close it."""
+    """A caller may fly several batches under one bar of n members: fly_batch advances a bar it
+    is given by the members it flies and does not close it."""
 
     class Bar:
         def __init__(self):

@@ -199,16 +199,17 @@ def test_masked_tail_lanes_and_refill_do_not_change_members(fragment_body):
                                           err_msg=f"member {i} alone: {name}")
 
 
-@pytest.mark.parametrize("parallel", ["threads", "processes"])
+@pytest.mark.parametrize("parallel", [None, "threads", "processes"])
 def test_parallel_lanes_equal_one_worker(fragment_body, parallel):
     """Two workers fly interleaved chunks (members 0, 2, 4, ... and 1, 3, 5, ...); the results,
-    stations and histories come back in member order, bit for bit those of one worker."""
+    stations and histories come back in member order, bit for bit those of one worker. The
+    default (None) is threads."""
     y = _states(41)
     y[::3, 10:13] = 5e4  # every third member spins: members of very different lengths
     cfg = FlightConfig(stops=T_SHORT, drift_stations_m=(1.0, 3.0), history_every=50)
     one = fly_batch(fragment_body, TABLE, y, cfg, workers=1)
     two = fly_batch(fragment_body, TABLE, y, cfg, workers=2, parallel=parallel)
-    assert one.kernel == two.kernel == "lanes" and two.parallel == parallel
+    assert one.kernel == two.kernel == "lanes" and two.parallel == (parallel or "threads")
     _assert_same(two, one, f"2 workers, {parallel}")
     np.testing.assert_array_equal(two.station_drift_m, one.station_drift_m)
     assert len(two.histories) == len(one.histories) == 41

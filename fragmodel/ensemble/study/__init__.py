@@ -2,7 +2,7 @@
 
 * :mod:`.config`: the study file (:func:`load_study`, :func:`parse_study`, :class:`StudyConfig`);
 * :mod:`.cases`: flying the cases (reuse, one batch per set of cases, history decimation);
-* :mod:`.policy`: when a batch uses a process pool (:class:`ParallelPolicy`, :data:`POLICY`);
+* :mod:`.policy`: when a batch uses all cores (:class:`ParallelPolicy`, :data:`POLICY`);
 * :mod:`.summary`: the summary blocks (orientation, spin, size, convergence, bootstrap);
 * :mod:`.run`: :func:`run_study`, which writes summary.json, the members table, the figures
   and the page (those two from :mod:`fragmodel.report`).

@@ -22,7 +22,6 @@ from fragmodel.ensemble.spec import EnsembleSpec
 from fragmodel.ensemble.study import policy as policy_mod
 from fragmodel.ensemble.study.policy import POLICY, ParallelPolicy
 from fragmodel.ensemble.tumbling import TumblingOptions
-from fragmodel.flight import BatchResult
 
 
 def _decimate(h: dict, points: int) -> dict:
@@ -82,7 +81,7 @@ def _fly(
     label: str,
     policy: ParallelPolicy = POLICY,
 ):
-    """:func:`fragmodel.flight.fly_batch` with the study's choice of processes (see ParallelPolicy)."""
+    """:func:`fragmodel.flight.fly_batch` with the study's choice of workers (see ParallelPolicy)."""
     from fragmodel.flight import fly_batch
 
     n = len(states)
@@ -102,48 +101,17 @@ def _fly(
                 progress=prog,
             )
 
-    from fragmodel.flight import pool as flight_pool
-
-    # cores() and the pool functions are looked up at call time (tests patch them)
+    # cores() is looked up at call time (tests patch it)
     cores = policy_mod.cores()
-    method = flight_pool.pool_start_method(cores) if cores > 1 else "none"
     if workers is not None or n <= policy.pilot_members or cores == 1:
         w = workers if workers is not None else 1
-        res = fly(0, n, w, progress)
         reason = "given" if workers is not None else ("small" if n <= policy.pilot_members else "one core")
-        decisions.append({"batch": label, "members": n, "workers": w, "reason": reason})
-        parts = [res]
-    elif policy.pool_start_s is None and method in ("running", "fork"):
-        res = fly(0, n, cores, progress)
-        decisions.append({"batch": label, "members": n, "workers": cores, "reason": f"pool {method}"})
-        parts = [res]
     else:
-        k = policy.pilot_members
-        # one bar over the pilot and the rest, so the user sees n members, not n - pilot
-        bar = flight_pool.progress_bar(n, progress)
-        tp = time.perf_counter()
-        pilot = fly(0, k, 1, bar if bar is not None else False)
-        per_member = (time.perf_counter() - tp) / k
-        rest_s = per_member * (n - k)
-        start_s = policy.spawn_start_s if policy.pool_start_s is None else policy.pool_start_s
-        w = cores if rest_s * (1.0 - 1.0 / cores) > start_s else 1
-        decisions.append(
-            {
-                "batch": label,
-                "members": n,
-                "pilot_s_per_member": per_member,
-                "predicted_serial_rest_s": rest_s,
-                "pool_start": method,
-                "workers": w,
-            }
-        )
-        try:
-            parts = [pilot, fly(k, n, w, bar if bar is not None else False)]
-        finally:
-            if bar is not None:
-                bar.close()
-    info.add(time.perf_counter() - t0, n, int(sum(int(np.sum(p.steps)) for p in parts)))
-    res = parts[0] if len(parts) == 1 else BatchResult.concat(parts)
+        # fly_batch runs a parallel batch on threads of this process: no pool to start
+        w, reason = cores, "threads"
+    res = fly(0, n, w, progress)
+    decisions.append({"batch": label, "members": n, "workers": w, "reason": reason})
+    info.add(time.perf_counter() - t0, n, int(np.sum(res.steps)))
     clamped = int(np.count_nonzero(res.mach_clamped_evaluations))
     if clamped:
         warnings.warn(
@@ -168,7 +136,7 @@ def _run_cases(
 ) -> list[MemberResults]:
     """Fly the cases, reusing the orientation ensemble for a case identical to it, and batching
     the rest through one integration (cases share body, model and configuration; they differ
-    only in initial states or scale), so a process pool starts at most once per batch."""
+    only in initial states or scale), so each set of cases is one parallel batch."""
     from fragmodel.ensemble.run import _to_member_results
     from fragmodel.ensemble.spec import sample_members
     from fragmodel.flight import Body
