@@ -80,7 +80,7 @@ def test_parquet_and_csv_round_trip(full, tmp_path):
 
 
 def test_study_uses_all_cores_above_the_small_batch_size_with_the_same_members(spec, full, monkeypatch):
-    """Without --workers a batch over ``pilot_members`` flies on every core (fly_batch's threads:
+    """Without --workers a batch over ``one_core_up_to`` flies on every core (fly_batch's threads:
     no pool to start), a smaller one or a one-core machine on one; no member changes."""
     from fragmodel.ensemble import study
     from fragmodel.ensemble.run import RunInfo
@@ -90,12 +90,12 @@ def test_study_uses_all_cores_above_the_small_batch_size_with_the_same_members(s
 
     states, _ = sample_members(spec, np.arange(6))
     body = Body.from_mass_properties(spec.fragment.mass)
-    for cores, pilot, expect in ((2, 2, (2, "threads")), (2, 6, (1, "small")), (1, 2, (1, "one core"))):
+    for cores, up_to, expect in ((2, 5, (2, "threads")), (2, 6, (1, "small")), (1, 2, (1, "one core"))):
         monkeypatch.setattr(study_policy, "cores", lambda c=cores: c)
         decisions = []
         res = study._fly(body, spec.aero, states, spec.config, None, None, False, RunInfo(), decisions,
-                         "t", study.ParallelPolicy(pilot_members=pilot))
-        assert (decisions[0]["workers"], decisions[0]["reason"]) == expect, (cores, pilot, decisions)
+                         "t", study.ParallelPolicy(one_core_up_to=up_to))
+        assert (decisions[0]["workers"], decisions[0]["reason"]) == expect, (cores, up_to, decisions)
         assert np.array_equal(res.position_m, full["final_position_m"]), decisions
         assert np.array_equal(res.omega_body_rad_s, full["final_omega_body_rad_s"]), decisions
         assert len(res.histories) == 6

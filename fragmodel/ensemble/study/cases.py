@@ -103,9 +103,9 @@ def _fly(
 
     # cores() is looked up at call time (tests patch it)
     cores = policy_mod.cores()
-    if workers is not None or n <= policy.pilot_members or cores == 1:
+    if workers is not None or n <= policy.one_core_up_to or cores == 1:
         w = workers if workers is not None else 1
-        reason = "given" if workers is not None else ("small" if n <= policy.pilot_members else "one core")
+        reason = "given" if workers is not None else ("small" if n <= policy.one_core_up_to else "one core")
     else:
         # fly_batch runs a parallel batch on threads of this process: no pool to start
         w, reason = cores, "threads"

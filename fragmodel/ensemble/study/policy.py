@@ -14,7 +14,7 @@ class ParallelPolicy:
 
     :func:`fragmodel.flight.fly_batch` runs a parallel batch on threads of this process (both
     kernels release the GIL), so there is no pool to start: every batch larger than
-    ``pilot_members`` uses all local cores, a smaller one stays on one. Until 2026-12-21 the
+    ``one_core_up_to`` uses all local cores, a smaller one stays on one. Until 2026-12-21 the
     batches went to a process pool, and this policy timed a pilot of a batch to decide whether
     a spawned pool (3-4 s to start) was worth it; threads measured faster than the pool in the
     example study (docs/benchmarks.md, issue 13). Results do not depend on the choice (members
@@ -22,10 +22,10 @@ class ParallelPolicy:
 
     Attributes
     ----------
-    pilot_members : int, batches this small stay on one core
+    one_core_up_to : int, batches of at most this many members stay on one core
     """
 
-    pilot_members: int = 16
+    one_core_up_to: int = 16
 
 
 POLICY = ParallelPolicy()
