@@ -62,8 +62,8 @@ def shared_pool(workers: int) -> ProcessPoolExecutor:
 def pool_start_method(workers: int) -> str:
     """How a parallel :func:`fly_batch` with ``workers`` processes would get its pool now:
     ``"running"`` (the shared pool exists: no start cost), ``"fork"`` (~0.03 s) or ``"spawn"``
-    (fresh interpreters importing numpy/numba: 3-4 s). With ``parallel=None``, :func:`fly_batch`
-    does not spawn: where this says "spawn" it runs the batch on threads (no start cost)."""
+    (fresh interpreters importing numpy/numba: 3-4 s). :func:`fly_batch` uses the process pool
+    only with ``parallel="processes"``; its default runs parallel batches on threads."""
     with _POOL_LOCK:
         cur = _POOL.get("pool")
         if cur is not None and _POOL["workers"] == workers and _POOL["pid"] == os.getpid() \
