@@ -131,7 +131,7 @@ def one_core(body, table, cfg, n, runs, lanes_list):
 def two_cores(body, table, cfg, n, runs):
     y = _states(n)
     cores = len(os.sched_getaffinity(0))
-    cases = [("scalar, process pool (today's default)", dict(kernel="scalar", workers=cores,
+    cases = [("scalar, process pool (the issue's 'today')", dict(kernel="scalar", workers=cores,
                                                             parallel="processes")),
              ("lanes, threads", dict(kernel="lanes", workers=cores, parallel="threads")),
              ("lanes, process pool", dict(kernel="lanes", workers=cores, parallel="processes")),
