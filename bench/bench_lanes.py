@@ -11,7 +11,7 @@ CPU time is the steadier figure (it does not count the time another process held
 2. ``--lanes-sweep``: the same with 8, 16 and 32 lanes (how DEFAULT_LANES was chosen; the lane
    arrays' row stride ``lanes.KS`` = 32 is a compile-time constant, the most lanes one batch flies).
 3. Both cores, ``--parallel-n`` (default 1000) trajectories: the lane kernel on 2 threads, on the
-   2-process pool, on one core, and today's default (scalar kernel, process pool).
+   2-process pool, on one core, and the issue's "today" (scalar kernel, process pool).
 4. ``--study``: ``fragmodel study examples/report-study.toml`` with ``FRAGMODEL_FLIGHT_KERNEL``
    = scalar and = lanes, the summary's integration time.
 5. ``--asm``: compile the lane kernel afresh in a subprocess (empty numba cache) and count the
