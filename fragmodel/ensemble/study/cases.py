@@ -87,20 +87,6 @@ def _fly(
     n = len(states)
     t0 = time.perf_counter()
 
-    def fly(a, b, w, prog):
-        with warnings.catch_warnings():
-            # counted over the whole batch below instead of once per call
-            warnings.simplefilter("ignore", MachClampWarning)
-            return fly_batch(
-                body,
-                aero,
-                states[a:b],
-                config,
-                scale=None if scale is None else scale[a:b],
-                workers=w,
-                progress=prog,
-            )
-
     # cores() is looked up at call time (tests patch it)
     cores = policy_mod.cores()
     if workers is not None or n <= policy.one_core_up_to or cores == 1:
@@ -109,7 +95,10 @@ def _fly(
     else:
         # fly_batch runs a parallel batch on threads of this process: no pool to start
         w, reason = cores, "threads"
-    res = fly(0, n, w, progress)
+    with warnings.catch_warnings():
+        # counted below and warned once with the batch's label
+        warnings.simplefilter("ignore", MachClampWarning)
+        res = fly_batch(body, aero, states, config, scale=scale, workers=w, progress=progress)
     decisions.append({"batch": label, "members": n, "workers": w, "reason": reason})
     info.add(time.perf_counter() - t0, n, int(np.sum(res.steps)))
     clamped = int(np.count_nonzero(res.mach_clamped_evaluations))
