@@ -7,7 +7,8 @@ the same operations in the same order. Each compiler found on PATH builds it (-O
 -ffp-contract=off -fopenmp-simd: no fused multiply-add, so the results must equal numba's bit for
 bit, which is checked), and its vector instructions are counted in the binary. Every build and the
 numba leaf then run in turns (``--rounds``), each timing 7 repetitions of ``--reps`` calls on the
-same inputs hot in L1; the figure is nanoseconds per lane, the minimum and the median.
+same inputs hot in L1; the figure is nanoseconds per lane, the minimum (the steadier figure on a
+shared machine) and the median.
 
     .venv/bin/python bench/bench_leaf_c.py
     .venv/bin/python bench/bench_leaf_c.py --rounds 5 --json bench/results/leaf_c.json
@@ -32,8 +33,10 @@ from fragmodel.flight import lanes as L
 KS = L.KS
 SOURCE = Path(__file__).with_name("c") / "table_back.c"
 FLAGS = ["-O3", "-march=native", "-ffp-contract=off", "-fopenmp-simd"]
-# gcc turns the state-copy rows into memcpy calls (loop distribution) unless told not to
-EXTRA = {"gcc": ["-fno-tree-loop-distribute-patterns"]}
+# gcc turns the state-copy rows into memcpy calls (loop distribution) unless told not to, and keeps
+# the selects as branches (no vector loop: "control flow in loop") while it must preserve FP traps;
+# clang, like numba's LLVM, assumes no traps by default. Neither flag changes a result.
+EXTRA = {"gcc": ["-fno-tree-loop-distribute-patterns", "-fno-trapping-math"]}
 
 
 def inputs():
@@ -101,16 +104,17 @@ def main() -> None:
                 rows[cc]["min"].append(lo)
                 rows[cc]["median"].append(med)
                 equal[cc] = bool(np.array_equal(np.fromfile(outf, dtype=np.float64), ref))
-    print("| leaf | vector registers in the loop | ns per lane, min | ns per lane, median "
-          "| vs numba (median) |")
-    print("|---|---|---|---|---|")
+    print("| leaf | vector registers in the function | ns per lane, min | ns per lane, median "
+          "| vs numba (min) | vs numba (median) |")
+    print("|---|---|---|---|---|---|")
     base = float(np.median(rows["numba"]["median"]))
+    base_min = float(np.min(rows["numba"]["min"]))
     figures = {}
     for name, r in rows.items():
         lo, med = float(np.min(r["min"])), float(np.median(r["median"]))
         regs = "numba's LLVM (see bench_lanes.py --asm)" if name == "numba" else (
             f"{builds[name]['ymm']} ymm, {builds[name]['zmm']} zmm; bits equal to numba's: {equal[name]}")
-        print(f"| {name} | {regs} | {lo:.2f} | {med:.2f} | {base / med:.2f}x |")
+        print(f"| {name} | {regs} | {lo:.2f} | {med:.2f} | {base_min / lo:.2f}x | {base / med:.2f}x |")
         figures[name] = {"min_ns": lo, "median_ns": med, **({k: builds[name][k] for k in ("ymm", "zmm")}
                                                              if name in builds else {}),
                          **({"bits_equal": equal[name]} if name in equal else {})}

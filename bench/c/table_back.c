@@ -1,6 +1,7 @@
 /* fragmodel.flight.lanes._lane_table_back written in C, the same operations in the same order (no
    fused multiply-add: build with -ffp-contract=off), for bench/bench_leaf_c.py: is a C kernel a way
-   to a faster lane kernel (issue 13)? Not part of the package. */
+   to a faster lane kernel (issue 13)? Not part of the package. Gravity is hoisted out of the loop
+   (vz - 0.0 is vz bit for bit, -0.0 included). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
@@ -9,7 +10,7 @@ enum {IX,IY,IZ,IVX,IVY,IVZ,IQW,IQX,IQY,IQZ,IP,IQ,IR};
 enum {P_INV_M=0,P_AREA=1,P_LEN=2,P_I=3,P_II=12};
 enum {S_SPEED=3,S_C=4,S_RHO=16,S_W00=20,S_W10=21,S_W01=22,S_W11=23,S_TM=24};
 #define G 9.80665
-static inline double blend(const double *restrict CC,int r,int l,double w00,double w10,double w01,double w11,double tm){
+static inline double blend(const double *restrict CC,long r,long l,double w00,double w10,double w01,double w11,double tm){
   double v=(w00*CC[r*KS+l]+w10*CC[(r+1)*KS+l]+w01*CC[(r+2)*KS+l]+w11*CC[(r+3)*KS+l]);
   double v2=(w00*CC[(r+4)*KS+l]+w10*CC[(r+5)*KS+l]+w01*CC[(r+6)*KS+l]+w11*CC[(r+7)*KS+l]);
   double vb=(1.0-tm)*v+tm*v2; return tm>0.0?vb:v;}
