@@ -219,7 +219,8 @@ def fly_batch(body: Body, aero, initial_states, config: FlightConfig, scale=None
         mach_clamped_evaluations=clamps, stations_m=inputs.integration.stations.copy(),
         station_drift_m=st[:, :, K.ST_DRIFT], station_speed_m_s=st[:, :, K.ST_SPEED],
         station_angular_speed_rad_s=st[:, :, K.ST_OMEGA], station_time_s=st[:, :, K.ST_TIME],
-        histories=histories, kernel=used, kernel_note=note,
+        ranges_m=inputs.integration.ranges.copy(), range_crossings=cat("rs_out"), histories=histories,
+        kernel=used, kernel_note=note,
         parallel="none" if workers == 1 else parallel,
     )
 

@@ -103,11 +103,18 @@ class IntegratorConfig:
     Attributes
     ----------
     method : "rk4" (the report's fixed step) or "adaptive" (Dormand-Prince 5(4))
-    dt_s : float, s, RK4 step (the report's study: 1e-5 s)
+    dt_s : float, s, RK4 step (the report's study: 1e-5 s) with ``step = "fixed"``
+    step : "fixed" (every RK4 step ``dt_s``) or "scaled": each RK4 step follows the flight,
+        ``h = min(dt_max_s, lengths_per_step * L_r / |u|, rad_per_step / |omega|)`` from the state
+        at the step's start (L_r the member's reference length, u the airspeed, omega the body
+        rate): full flights that slow from km/s to tens of m/s take steps of the flight's own
+        time scales (docs/validation.md checks it against the fixed step). Both kernels.
+    lengths_per_step : float, reference lengths flown per scaled step
+    rad_per_step : float, rad, rotation per scaled step
     rtol : float or dict, relative tolerance of the adaptive method; a dict gives one value per
         state group (keys of ``STATE_GROUPS``: position_m, velocity_m_s, quaternion, omega_rad_s)
     atol : float or dict, absolute tolerance in each group's SI unit (m, m/s, 1, rad/s)
-    dt_max_s : float, s, largest adaptive step
+    dt_max_s : float, s, largest adaptive or scaled step
     dt_first_s : float or None, s, first adaptive step (None: chosen automatically)
     max_steps : int, safety limit on the number of steps (stop reason "max_steps")
     control : StepControl
@@ -115,6 +122,9 @@ class IntegratorConfig:
 
     method: str = "rk4"
     dt_s: float = 1e-5
+    step: str = "fixed"
+    lengths_per_step: float = 4.0
+    rad_per_step: float = 0.2
     rtol: float | dict = 1e-9
     atol: float | dict = field(default_factory=lambda: {"position_m": 1e-7, "velocity_m_s": 1e-7,
                                                          "quaternion": 1e-10, "omega_rad_s": 1e-7})
@@ -127,6 +137,15 @@ class IntegratorConfig:
         if self.method not in ("rk4", "adaptive"):
             raise ValueError(f"unknown integrator method {self.method!r}; expected 'rk4' or 'adaptive'")
         object.__setattr__(self, "dt_s", positive_number(self.dt_s, "integrator dt_s"))
+        if self.step not in ("fixed", "scaled"):
+            raise ValueError(f"unknown integrator step {self.step!r}; expected 'fixed' or 'scaled'")
+        if self.step == "scaled" and self.method != "rk4":
+            raise ValueError("integrator step = 'scaled' is an RK4 step rule; the adaptive method "
+                             "controls its own step")
+        object.__setattr__(self, "lengths_per_step",
+                           positive_number(self.lengths_per_step, "integrator lengths_per_step"))
+        object.__setattr__(self, "rad_per_step",
+                           positive_number(self.rad_per_step, "integrator rad_per_step"))
         object.__setattr__(self, "dt_max_s", positive_number(self.dt_max_s, "integrator dt_max_s"))
         if self.dt_first_s is not None:
             object.__setattr__(self, "dt_first_s", positive_number(self.dt_first_s, "integrator dt_first_s"))
@@ -204,6 +223,10 @@ class FlightConfig:
         sqrt(y^2 + z^2) (eq. 5.1), speed, angular speed and time are recorded
     history_every : int, record every k-th step (and always the first and final point);
         0 = no history
+    range_stations_m : (kr,) float, m, positive, strictly increasing radii of spheres about the
+        inertial origin: the state at each member's first outward crossing of each is recorded
+        (``BatchResult.range_crossings``; the hazard study's in-flight densities). Empty: off,
+        and the kernels do no per-step work for it but one comparison
     """
 
     stops: StopConditions | None = None
@@ -212,6 +235,7 @@ class FlightConfig:
     rate_damping: bool = False
     drift_stations_m: tuple = ()
     history_every: int = 0
+    range_stations_m: tuple = ()
 
     def __post_init__(self) -> None:
         if self.stops is None:
@@ -225,6 +249,12 @@ class FlightConfig:
         if st.size > 1 and np.any(np.diff(st) <= 0):
             raise ValueError(f"drift_stations_m must be strictly increasing, got {st.tolist()}")
         object.__setattr__(self, "drift_stations_m", tuple(float(s) for s in st))
+        rs = np.asarray(self.range_stations_m, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(rs)) or np.any(rs <= 0):
+            raise ValueError(f"range_stations_m must be positive finite radii (m), got {rs.tolist()}")
+        if rs.size > 1 and np.any(np.diff(rs) <= 0):
+            raise ValueError(f"range_stations_m must be strictly increasing, got {rs.tolist()}")
+        object.__setattr__(self, "range_stations_m", tuple(float(r) for r in rs))
         if not (isinstance(self.history_every, (int, np.integer)) and self.history_every >= 0):
             raise ValueError(f"history_every must be a non-negative integer, got {self.history_every!r}")
         if not isinstance(self.rate_damping, (bool, np.bool_)):

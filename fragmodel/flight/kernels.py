@@ -91,15 +91,23 @@ STOPV_HSPEED, STOPV_SPEED, STOPV_DISTANCE, STOPV_GROUND, STOPV_TIME, STOPV_MAX_S
 STOPV_SIZE = 6
 N_EVENTS = 5  # event k stops with reason k + 1
 EVENT_STATION = 5
+EVENT_RANGE = 6  # a range sphere |r| = R about the origin, crossed outwards
 
 # Entries of the integrator vector.
 INT_METHOD, INT_DT, INT_DT_MAX, INT_DT_FIRST = 0, 1, 2, 3
 INT_SAFETY, INT_MIN_FACTOR, INT_MAX_FACTOR, INT_MIN_STEP, INT_THETA_TOL, INT_ROOT_ITER = 4, 5, 6, 7, 8, 9
 INT_PI_BETA = 10
-INT_SIZE = 11
+# RK4 step rule: fixed (INT_DT) or scaled to the flight, h = min(INT_DT_MAX, INT_LEN_PER_STEP L /
+# |u|, INT_RAD_PER_STEP / |omega|) from the state at the step's start (see ``rk4_step_size``).
+INT_STEP_MODE, INT_LEN_PER_STEP, INT_RAD_PER_STEP = 11, 12, 13
+STEP_FIXED, STEP_SCALED = 0, 1
+INT_SIZE = 14
 
 # Station output columns.
 ST_DRIFT, ST_SPEED, ST_OMEGA, ST_TIME = 0, 1, 2, 3
+# Range-sphere output columns (the state at the first outward crossing of |r| = R).
+RS_TIME, RS_SPEED, RS_X, RS_Y, RS_Z, RS_VX, RS_VY, RS_VZ, RS_OMEGA = 0, 1, 2, 3, 4, 5, 6, 7, 8
+RS_SIZE = 9
 
 
 # ----------------------------------------------------------------------------- kernel inputs
@@ -151,6 +159,7 @@ class Integration(NamedTuple):
     stops: np.ndarray  # (STOPV_SIZE,)
     stations: np.ndarray  # (k,) m, increasing
     hist_every: int
+    ranges: np.ndarray  # (kr,) m, increasing radii of the range spheres about the origin
 
 
 class MemberState(NamedTuple):
@@ -170,6 +179,8 @@ class MemberState(NamedTuple):
     st_out: np.ndarray  # (n, k, 4) station outputs ST_*
     hist: np.ndarray  # (n, cap, 14) history buffer (scalar kernel)
     hist_count: np.ndarray  # (n,) int64 rows used in hist
+    next_range: np.ndarray  # (n,) int64, the next range sphere to cross
+    rs_out: np.ndarray  # (n, kr, RS_SIZE) range-sphere outputs RS_*
 
 # Dormand-Prince 5(4) tableau (Dormand & Prince 1980; Hairer, Norsett & Wanner, Table 5.2).
 _C2, _C3, _C4, _C5 = 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0
@@ -360,6 +371,8 @@ def _event_value(kind, threshold, t, y, start_alt):
         return start_alt + y[IZ]
     if kind == 4:
         return threshold - t
+    if kind == EVENT_RANGE:
+        return threshold - math.sqrt(y[IX] ** 2 + y[IY] ** 2 + y[IZ] ** 2)
     # Station: passed once x >= station.
     return threshold - y[IX]
 
@@ -406,6 +419,38 @@ def _record_station(st_out, i, j, t, y):
 
 
 @nb.njit(**_LEAF)
+def _record_range(rs_out, i, j, t, y):
+    rs_out[i, j, RS_TIME] = t
+    rs_out[i, j, RS_SPEED] = math.sqrt(y[IVX] ** 2 + y[IVY] ** 2 + y[IVZ] ** 2)
+    rs_out[i, j, RS_X] = y[IX]
+    rs_out[i, j, RS_Y] = y[IY]
+    rs_out[i, j, RS_Z] = y[IZ]
+    rs_out[i, j, RS_VX] = y[IVX]
+    rs_out[i, j, RS_VY] = y[IVY]
+    rs_out[i, j, RS_VZ] = y[IVZ]
+    rs_out[i, j, RS_OMEGA] = math.sqrt(y[IP] ** 2 + y[IQ] ** 2 + y[IR] ** 2)
+
+
+@nb.njit(**_LEAF)
+def rk4_step_size(y, length, dt_max, len_per_step, rad_per_step, wx, wy, wz):
+    """The scaled RK4 step from the state ``y`` at the step's start: the smallest of ``dt_max``,
+    ``len_per_step`` reference lengths at the airspeed and ``rad_per_step`` radians of rotation
+    (a zero airspeed or rate gives an infinite bound). The lane kernel computes the same
+    expressions in the same order, so both kernels take the same steps."""
+    ux = y[IVX] - wx
+    uy = y[IVY] - wy
+    uz = y[IVZ] - wz
+    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+    om = math.sqrt(y[IP] * y[IP] + y[IQ] * y[IQ] + y[IR] * y[IR])
+    a = len_per_step * length / speed
+    b = rad_per_step / om
+    h = dt_max
+    h = a if a < h else h
+    h = b if b < h else h
+    return h
+
+
+@nb.njit(**_LEAF)
 def _record_history(hist, hist_count, i, t, y):
     k = hist_count[i]
     hist[i, k, 0] = t
@@ -446,6 +491,8 @@ def run_batch(state, members, aero, environment, integration):
     st_out = state.st_out
     hist = state.hist
     hist_count = state.hist_count
+    next_range = state.next_range
+    rs_out = state.rs_out
     mass = members.mass
     inertia = members.inertia
     inv_inertia = members.inv_inertia
@@ -459,8 +506,10 @@ def run_batch(state, members, aero, environment, integration):
     stops = integration.stops
     stations = integration.stations
     hist_every = integration.hist_every
+    ranges = integration.ranges
     n = y.shape[0]
     nst = stations.shape[0]
+    nrs = ranges.shape[0]
     ncoef = coef.shape[3]
     method = int(integ[INT_METHOD])
     theta_tol = integ[INT_THETA_TOL]
@@ -468,6 +517,13 @@ def run_batch(state, members, aero, environment, integration):
     beta = integ[INT_PI_BETA]
     max_steps = stops[STOPV_MAX_STEPS]
     start_alt = env[ENV_START_ALT]
+    scaled = integ[INT_STEP_MODE] == STEP_SCALED
+    dt_max = integ[INT_DT_MAX]
+    len_per_step = integ[INT_LEN_PER_STEP]
+    rad_per_step = integ[INT_RAD_PER_STEP]
+    wx = env[ENV_WX]
+    wy = env[ENV_WY]
+    wz = env[ENV_WZ]
     cap = hist.shape[1]
     use_hist = hist_every > 0 and cap >= 2
 
@@ -518,6 +574,11 @@ def run_batch(state, members, aero, environment, integration):
                 if stations[next_station[i]] == y0[IX]:
                     _record_station(st_out, i, next_station[i], t0, y0)
                 next_station[i] += 1
+            r_start = math.sqrt(y0[IX] ** 2 + y0[IY] ** 2 + y0[IZ] ** 2)
+            while next_range[i] < nrs and ranges[next_range[i]] <= r_start:
+                if ranges[next_range[i]] == r_start:
+                    _record_range(rs_out, i, next_range[i], t0, y0)
+                next_range[i] += 1
             for kind in range(N_EVENTS):
                 if not active[kind]:
                     continue
@@ -570,6 +631,8 @@ def run_batch(state, members, aero, environment, integration):
             # ---------------------------------------------------------------- one step
             if method == METHOD_RK4:
                 h = integ[INT_DT]
+                if scaled:
+                    h = rk4_step_size(y0, L_i, dt_max, len_per_step, rad_per_step, wx, wy, wz)
                 for c in range(STATE_SIZE):
                     k1[c] = f0[c]
                     ytmp[c] = y0[c] + 0.5 * h * f0[c]
@@ -693,6 +756,24 @@ def run_batch(state, members, aero, environment, integration):
                 _interpolate(method, th, h, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf)
                 _record_station(st_out, i, j, t0 + th * h, ybuf)
                 next_station[i] += 1
+            if nrs > 0:
+                if hit >= 0:
+                    r_end = math.sqrt(ytmp[IX] ** 2 + ytmp[IY] ** 2 + ytmp[IZ] ** 2)
+                else:
+                    r_end = math.sqrt(y1[IX] ** 2 + y1[IY] ** 2 + y1[IZ] ** 2)
+                while next_range[i] < nrs and ranges[next_range[i]] <= r_end:
+                    j = next_range[i]
+                    g0 = _event_value(EVENT_RANGE, ranges[j], t0, y0, start_alt)
+                    if g0 <= 0.0:
+                        th = 0.0
+                    else:
+                        gend = ranges[j] - r_end
+                        th = _locate(EVENT_RANGE, ranges[j], 0.0, theta_end, g0, gend, t0, h,
+                                     start_alt, method, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf,
+                                     theta_tol, max_iter)
+                    _interpolate(method, th, h, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf)
+                    _record_range(rs_out, i, j, t0 + th * h, ybuf)
+                    next_range[i] += 1
             steps[i] += 1
             if hit >= 0:
                 t0 = t0 + theta_end * h

@@ -33,6 +33,14 @@ is outside (-3 pi, pi] (none that :class:`~fragmodel.aero.table.CoefficientTable
 points are recorded per lane into one growing buffer (rows tagged with the member), the same
 points as the scalar kernel's.
 
+The scaled RK4 step (``IntegratorConfig.step = "scaled"``) gives every lane its own step, from
+:func:`fragmodel.flight.kernels.rk4_step_size`'s expressions evaluated in a lane loop
+(:func:`_lane_step_size`); the stages then take per-lane step arrays (:func:`_stage_lanes`,
+:func:`_combine_lanes`). The fixed step keeps the scalar-step loops. Range spheres
+(``FlightConfig.range_stations_m``) are screened like the drift stations, on ``|r|^2`` against a
+threshold a little below ``R^2`` (so that no crossing the scalar kernel sees is missed), and
+located per lane with the scalar kernel's routines.
+
 Vectorisation needs LLVM to know that the arrays do not overlap (a gather from the table next to a
 store cannot be checked at run time). Numba has the switch (``Flags.noalias``, used by its parfor
 gufuncs) but no decorator option for it; :func:`_enable_noalias_option` adds the option mapping to
@@ -639,6 +647,53 @@ def _stage(Y0, F, YT, w, a):
 
 
 @nb.njit(**_LANE_LEAF)
+def _stage_lanes(Y0, F, YT, w, A):
+    """YT = Y0 + A F with a per-lane factor ``A`` (the scaled step's 0.5 h or h)."""
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            YT[c * KS + l] = Y0[c * KS + l] + A[l] * F[c * KS + l]
+
+
+@nb.njit(**_LANE_LEAF)
+def _combine_lanes(Y0, K1, K2, K3, K4, Y1, w, HL):
+    """:func:`_combine` with a per-lane step ``HL``."""
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            i = c * KS + l
+            Y1[i] = Y0[i] + HL[l] / 6.0 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i])
+    for l in range(w):
+        n = math.sqrt(Y1[IQW * KS + l] ** 2 + Y1[IQX * KS + l] ** 2 + Y1[IQY * KS + l] ** 2
+                      + Y1[IQZ * KS + l] ** 2)
+        inv = 1.0 / n
+        Y1[IQW * KS + l] *= inv
+        Y1[IQX * KS + l] *= inv
+        Y1[IQY * KS + l] *= inv
+        Y1[IQZ * KS + l] *= inv
+
+
+@nb.njit(**_LANE_LEAF)
+def _lane_step_size(Y0, P, HL, HH, w, dt_max, len_per_step, rad_per_step, wx, wy, wz):
+    """Every lane's scaled step ``HL`` and half step ``HH`` from its state ``Y0``: the
+    expressions of :func:`fragmodel.flight.kernels.rk4_step_size`, in the same order."""
+    for l in range(w):
+        ux = Y0[IVX * KS + l] - wx
+        uy = Y0[IVY * KS + l] - wy
+        uz = Y0[IVZ * KS + l] - wz
+        speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+        p = Y0[IP * KS + l]
+        q = Y0[IQ * KS + l]
+        r = Y0[IR * KS + l]
+        om = math.sqrt(p * p + q * q + r * r)
+        a = len_per_step * P[P_LEN * KS + l] / speed
+        b = rad_per_step / om
+        h = dt_max
+        h = a if a < h else h
+        h = b if b < h else h
+        HL[l] = h
+        HH[l] = 0.5 * h
+
+
+@nb.njit(**_LANE_LEAF)
 def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
     for c in range(STATE_SIZE):
         for l in range(w):
@@ -655,12 +710,15 @@ def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
 
 
 @nb.njit(**_LANE_LEAF)
-def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps):
+def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTR2, NEXTREC, FLAG, w, HL, active, thresholds, start_alt,
+                 max_steps):
     """Flag the lanes that need the per-lane pass after a step (FLAG 1: a non-finite state or
     derivative, an event function <= 0 at the step's end, a drift station passed, the step
     limit reached, or a history point due); advance time and step count of the others. The event functions are
     ``_event_value``'s expressions, so a lane is flagged exactly when the scalar kernel would
-    act on it."""
+    act on it (a range sphere: ``|r|^2 >= NEXTR2``, a threshold a little below ``R^2``, so a lane
+    may be flagged for nothing, never missed; the per-lane pass decides on ``|r|`` itself).
+    ``HL`` is every lane's step."""
     on0 = active[0]
     on1 = active[1]
     on2 = active[2]
@@ -677,10 +735,11 @@ def _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds,
             good = math.isfinite(Y1[c * KS + l]) & math.isfinite(F1[c * KS + l])
             FLAG[l] = FLAG[l] if good else 1
     for l in range(w):
-        t1 = T0[l] + h
+        t1 = T0[l] + HL[l]
         x = Y1[IX * KS + l]
+        r2 = x * x + Y1[IY * KS + l] * Y1[IY * KS + l] + Y1[IZ * KS + l] * Y1[IZ * KS + l]
         # bitwise, not short-circuit: no branch, so no loop versions per combination of stops
-        hit = (x >= NEXTX[l]) | (SL[l] + 1 >= max_steps) | (SL[l] + 1 >= NEXTREC[l])
+        hit = (x >= NEXTX[l]) | (r2 >= NEXTR2[l]) | (SL[l] + 1 >= max_steps) | (SL[l] + 1 >= NEXTREC[l])
         hit = hit | (on0 & (Y1[IVX * KS + l] - th0 <= 0.0))
         speed = math.sqrt(Y1[IVX * KS + l] ** 2 + Y1[IVY * KS + l] ** 2 + Y1[IVZ * KS + l] ** 2)
         hit = hit | (on1 & (speed - th1 <= 0.0))
@@ -707,6 +766,16 @@ def _event_value_lane(kind, threshold, t, Y, l, start_alt):
     if kind == 4:
         return threshold - t
     return threshold - Y[IX * KS + l]
+
+
+@nb.njit(**_LANE_LEAF)
+def _range_threshold(ranges, j, nrs):
+    """The screen's threshold on ``|r|^2`` for range sphere ``j`` (inf when none is left): a
+    relative 1e-12 below ``R^2``, far more than the rounding of ``x^2 + y^2 + z^2`` against the
+    per-lane pass's ``sqrt``, so every crossing is flagged."""
+    if j >= nrs:
+        return np.inf
+    return ranges[j] * ranges[j] * (1.0 - 1e-12)
 
 
 @nb.njit(**_DRIVER)
@@ -748,6 +817,8 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     next_station = state.next_station
     clamps = state.clamps
     st_out = state.st_out
+    next_range = state.next_range
+    rs_out = state.rs_out
     mass = members.mass
     inertia = members.inertia
     inv_inertia = members.inv_inertia
@@ -761,14 +832,23 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     stops = integration.stops
     stations = integration.stations
     hist_every = integration.hist_every
+    ranges = integration.ranges
     n = y.shape[0]
     nst = stations.shape[0]
+    nrs = ranges.shape[0]
     theta_tol = integ[K.INT_THETA_TOL]
     max_iter = int(integ[K.INT_ROOT_ITER])
     max_steps = stops[K.STOPV_MAX_STEPS]
     start_alt = env[K.ENV_START_ALT]
     h = integ[K.INT_DT]
     half_h = 0.5 * h
+    scaled = integ[K.INT_STEP_MODE] == K.STEP_SCALED
+    dt_max = integ[K.INT_DT_MAX]
+    len_per_step = integ[K.INT_LEN_PER_STEP]
+    rad_per_step = integ[K.INT_RAD_PER_STEP]
+    wx = env[K.ENV_WX]
+    wy = env[K.ENV_WY]
+    wz = env[K.ENV_WZ]
     gravity = env[K.ENV_GRAVITY] != 0.0
     std_atm = atm_params[0] != 0.0
     nc = coef.shape[3]
@@ -801,6 +881,9 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
     DONE = np.zeros(kl, dtype=np.int64)
     SL = np.zeros(kl, dtype=np.int64)
     NEXTX = np.zeros(kl)
+    NEXTR2 = np.zeros(kl)
+    HL = np.full(kl, h)
+    HH = np.full(kl, half_h)
     T0 = np.zeros(kl)
     MEM = np.zeros(kl, dtype=np.int64)
     # constant atmosphere: one evaluation serves every lane (it does not depend on altitude)
@@ -849,6 +932,11 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 if stations[next_station[i]] == y0[IX]:
                     K._record_station(st_out, i, next_station[i], t0, y0)
                 next_station[i] += 1
+            r_start = math.sqrt(y0[IX] ** 2 + y0[IY] ** 2 + y0[IZ] ** 2)
+            while next_range[i] < nrs and ranges[next_range[i]] <= r_start:
+                if ranges[next_range[i]] == r_start:
+                    K._record_range(rs_out, i, next_range[i], t0, y0)
+                next_range[i] += 1
             for kind in range(K.N_EVENTS):
                 if not active[kind]:
                     continue
@@ -875,6 +963,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 NEXTREC[l] = hist_every * (steps[i] // hist_every + 1)
                 LASTT[l] = t0
             NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
+            NEXTR2[l] = _range_threshold(ranges, next_range[i], nrs)
             for c in range(STATE_SIZE):
                 Y0[c * KS + l] = y0[c]
                 F0[c * KS + l] = f0[c]
@@ -888,15 +977,29 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
         if w == 0:
             break
         # ------------------------------------------------------------ one RK4 step, w lanes
-        _stage(Y0, F0, YT, w, half_h)
+        if scaled:
+            _lane_step_size(Y0, P, HL, HH, w, dt_max, len_per_step, rad_per_step, wx, wy, wz)
+            _stage_lanes(Y0, F0, YT, w, HH)
+        else:
+            _stage(Y0, F0, YT, w, half_h)
         _lane_derivatives(YT, K2, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
-        _stage(Y0, K2, YT, w, half_h)
+        if scaled:
+            _stage_lanes(Y0, K2, YT, w, HH)
+        else:
+            _stage(Y0, K2, YT, w, half_h)
         _lane_derivatives(YT, K3, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
-        _stage(Y0, K3, YT, w, h)
+        if scaled:
+            _stage_lanes(Y0, K3, YT, w, HL)
+        else:
+            _stage(Y0, K3, YT, w, h)
         _lane_derivatives(YT, K4, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
-        _combine(Y0, F0, K2, K3, K4, Y1, w, h)
+        if scaled:
+            _combine_lanes(Y0, F0, K2, K3, K4, Y1, w, HL)
+        else:
+            _combine(Y0, F0, K2, K3, K4, Y1, w, h)
         _lane_derivatives(Y1, F1, w, P, S, CB, CC, CBASE, CL, aero, coefp, environment, std_atm, gravity)
-        _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTREC, FLAG, w, h, active, thresholds, start_alt, max_steps)
+        _lane_screen(Y1, F1, T0, SL, NEXTX, NEXTR2, NEXTREC, FLAG, w, HL, active, thresholds, start_alt,
+                     max_steps)
         lane_steps += w
         # ------------------------------------------------------------ events, stations, per lane
         # Y1/F1 become the lanes' new states (then Y0 <-> Y1 swap); a lane that stops gets its
@@ -921,7 +1024,8 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 any_done = True
                 continue
             t0 = T0[l]
-            t1 = t0 + h
+            hl = HL[l]
+            t1 = t0 + hl
             theta_end = 1.0
             hit = -1
             copied = False
@@ -938,14 +1042,14 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                             f1[c] = F1[c * KS + l]
                         copied = True
                     g0 = K._event_value(kind, thresholds[kind], t0, y0, start_alt)
-                    th = K._locate(kind, thresholds[kind], 0.0, 1.0, g0, g1, t0, h, start_alt,
+                    th = K._locate(kind, thresholds[kind], 0.0, 1.0, g0, g1, t0, hl, start_alt,
                                    K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf,
                                    theta_tol, max_iter)
                     if th < theta_end or hit < 0:
                         theta_end = th
                         hit = kind
             if hit >= 0:
-                K._interpolate(K.METHOD_RK4, theta_end, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ytmp)
+                K._interpolate(K.METHOD_RK4, theta_end, hl, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ytmp)
                 x_end = ytmp[IX]
             else:
                 x_end = Y1[IX * KS + l]
@@ -963,16 +1067,42 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                     th = 0.0
                 else:
                     gend = stations[j] - x_end
-                    th = K._locate(K.EVENT_STATION, stations[j], 0.0, theta_end, g0, gend, t0, h,
+                    th = K._locate(K.EVENT_STATION, stations[j], 0.0, theta_end, g0, gend, t0, hl,
                                    start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
                                    ybuf, theta_tol, max_iter)
-                K._interpolate(K.METHOD_RK4, th, h, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
-                K._record_station(st_out, i, j, t0 + th * h, ybuf)
+                K._interpolate(K.METHOD_RK4, th, hl, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
+                K._record_station(st_out, i, j, t0 + th * hl, ybuf)
                 next_station[i] += 1
             NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
+            if nrs > 0:
+                if hit >= 0:
+                    r_end = math.sqrt(ytmp[IX] ** 2 + ytmp[IY] ** 2 + ytmp[IZ] ** 2)
+                else:
+                    r_end = math.sqrt(Y1[IX * KS + l] ** 2 + Y1[IY * KS + l] ** 2 + Y1[IZ * KS + l] ** 2)
+                while next_range[i] < nrs and ranges[next_range[i]] <= r_end:
+                    if not copied:
+                        for c in range(STATE_SIZE):
+                            y0[c] = Y0[c * KS + l]
+                            y1[c] = Y1[c * KS + l]
+                            f0[c] = F0[c * KS + l]
+                            f1[c] = F1[c * KS + l]
+                        copied = True
+                    j = next_range[i]
+                    g0 = K._event_value(K.EVENT_RANGE, ranges[j], t0, y0, start_alt)
+                    if g0 <= 0.0:
+                        th = 0.0
+                    else:
+                        gend = ranges[j] - r_end
+                        th = K._locate(K.EVENT_RANGE, ranges[j], 0.0, theta_end, g0, gend, t0, hl,
+                                       start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
+                                       ybuf, theta_tol, max_iter)
+                    K._interpolate(K.METHOD_RK4, th, hl, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
+                    K._record_range(rs_out, i, j, t0 + th * hl, ybuf)
+                    next_range[i] += 1
+                NEXTR2[l] = _range_threshold(ranges, next_range[i], nrs)
             SL[l] += 1
             if hit >= 0:
-                T0[l] = t0 + theta_end * h
+                T0[l] = t0 + theta_end * hl
                 clamps[i] += K.derivatives(ytmp, f0, mass[i], inertia[i], inv_inertia[i], area[i], length[i],
                                            aero, cbuf, environment)
                 status[i] = hit + 1
@@ -1025,6 +1155,9 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 DONE[l] = DONE[last]
                 SL[l] = SL[last]
                 NEXTX[l] = NEXTX[last]
+                NEXTR2[l] = NEXTR2[last]
+                HL[l] = HL[last]
+                HH[l] = HH[last]
                 NEXTREC[l] = NEXTREC[last]
                 LASTT[l] = LASTT[last]
                 for c in range(STATE_SIZE):

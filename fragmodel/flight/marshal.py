@@ -122,6 +122,9 @@ def integrator_array(integrator: IntegratorConfig) -> np.ndarray:
     v[K.INT_THETA_TOL] = c.event_theta_tol
     v[K.INT_ROOT_ITER] = c.event_max_iterations
     v[K.INT_PI_BETA] = c.pi_beta
+    v[K.INT_STEP_MODE] = K.STEP_SCALED if integrator.step == "scaled" else K.STEP_FIXED
+    v[K.INT_LEN_PER_STEP] = integrator.lengths_per_step
+    v[K.INT_RAD_PER_STEP] = integrator.rad_per_step
     return v
 
 
@@ -147,6 +150,7 @@ def integration_arrays(config: FlightConfig) -> K.Integration:
         stops=stop_array(config.stops, config.integrator.max_steps),
         stations=np.asarray(config.drift_stations_m, dtype=float).reshape(-1),
         hist_every=int(config.history_every),
+        ranges=np.asarray(config.range_stations_m, dtype=float).reshape(-1),
     )
 
 
@@ -186,8 +190,9 @@ def member_slice(members: K.Members, a: int, b: int) -> K.Members:
     return member_rows(members, slice(a, b))
 
 
-def member_state(y0: np.ndarray, n_stations: int, history_rows: int) -> K.MemberState:
-    """Fresh per-member work and output arrays for initial states ``y0`` (n, 13) (copied)."""
+def member_state(y0: np.ndarray, n_stations: int, history_rows: int, n_ranges: int = 0) -> K.MemberState:
+    """Fresh per-member work and output arrays for initial states ``y0`` (n, 13) (copied), with
+    ``n_stations`` drift stations and ``n_ranges`` range spheres."""
     n = y0.shape[0]
     return K.MemberState(
         y=np.ascontiguousarray(y0, dtype=float).copy(), t=np.zeros(n), f=np.zeros((n, STATE_SIZE)),
@@ -196,6 +201,7 @@ def member_state(y0: np.ndarray, n_stations: int, history_rows: int) -> K.Member
         fresh=np.ones(n, dtype=np.int64), next_station=np.zeros(n, dtype=np.int64),
         clamps=np.zeros(n, dtype=np.int64), st_out=np.full((n, n_stations, 4), np.nan),
         hist=np.zeros((n, history_rows, 1 + STATE_SIZE)), hist_count=np.zeros(n, dtype=np.int64),
+        next_range=np.zeros(n, dtype=np.int64), rs_out=np.full((n, n_ranges, K.RS_SIZE), np.nan),
     )
 
 
@@ -207,7 +213,8 @@ def run_chunk(y0: np.ndarray, members: K.Members, plan: ChunkPlan) -> dict:
         return _run_chunk_lanes(y0, members, plan)
     n = y0.shape[0]
     every = plan.integration.hist_every
-    state = member_state(y0, plan.integration.stations.size, HISTORY_CHUNK_ROWS if every > 0 else 1)
+    state = member_state(y0, plan.integration.stations.size, HISTORY_CHUNK_ROWS if every > 0 else 1,
+                         plan.integration.ranges.size)
     pieces: list[list[np.ndarray]] = [[] for _ in range(n)]
     while True:
         K.run_batch(state, members, plan.aero, plan.environment, plan.integration)
@@ -219,7 +226,7 @@ def run_chunk(y0: np.ndarray, members: K.Members, plan: ChunkPlan) -> dict:
         if not np.any(state.status == 0):
             break
     return dict(y=state.y, t=state.t, steps=state.steps, rejected=state.rejected, status=state.status,
-                clamps=state.clamps, st_out=state.st_out,
+                clamps=state.clamps, st_out=state.st_out, rs_out=state.rs_out,
                 histories=[np.concatenate(p) for p in pieces] if every > 0 else None)
 
 
@@ -227,7 +234,7 @@ def _run_chunk_lanes(y0: np.ndarray, members: K.Members, plan: ChunkPlan) -> dic
     """One chunk with the lane kernel (:mod:`fragmodel.flight.lanes`; RK4)."""
     n = y0.shape[0]
     every = plan.integration.hist_every
-    state = member_state(y0, plan.integration.stations.size, 1)
+    state = member_state(y0, plan.integration.stations.size, 1, plan.integration.ranges.size)
     _, nrows, buf = _lanes.run_lanes(state, members, plan.aero, plan.coefp, plan.environment,
                                      plan.integration, int(plan.lanes))
     histories = None
@@ -238,4 +245,5 @@ def _run_chunk_lanes(y0: np.ndarray, members: K.Members, plan: ChunkPlan) -> dic
         cuts = np.searchsorted(member[order], np.arange(n + 1))
         histories = [np.ascontiguousarray(rows[order[cuts[i]:cuts[i + 1]], 1:]) for i in range(n)]
     return dict(y=state.y, t=state.t, steps=state.steps, rejected=np.zeros(n, dtype=np.int64),
-                status=state.status, clamps=state.clamps, st_out=state.st_out, histories=histories)
+                status=state.status, clamps=state.clamps, st_out=state.st_out, rs_out=state.rs_out,
+                histories=histories)

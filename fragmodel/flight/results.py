@@ -115,6 +115,10 @@ class BatchResult:
     steps, rejected_steps, mach_clamped_evaluations : (n,) int
     stations_m : (k,) float; station_drift_m, station_speed_m_s, station_angular_speed_rad_s,
     station_time_s : (n, k) float (NaN where a station was not reached)
+    ranges_m : (kr,) float, radii of the range spheres about the origin
+    range_crossings : (n, kr, 9) float, the state at each member's first outward crossing of
+        each range sphere, columns ``fragmodel.flight.kernels.RS_*`` (time s, speed m/s,
+        position x, y, z m, velocity x, y, z m/s, angular speed rad/s); NaN where not crossed
     histories : list of (m_i, 14) arrays, or None
     kernel : "lanes" or "scalar", the integrator kernel that flew the batch
     kernel_note : str or None, why the scalar kernel flew a batch the lane kernel could not
@@ -136,6 +140,8 @@ class BatchResult:
     station_speed_m_s: np.ndarray
     station_angular_speed_rad_s: np.ndarray
     station_time_s: np.ndarray
+    ranges_m: np.ndarray
+    range_crossings: np.ndarray
     histories: list | None = None
     kernel: str = "scalar"
     kernel_note: str | None = None
@@ -196,10 +202,14 @@ class BatchResult:
             if not isinstance(p, BatchResult):
                 raise ValueError(f"BatchResult.concat: part {j} is a {type(p).__name__}, not a BatchResult")
         stations = np.asarray(parts[0].stations_m, dtype=float)
+        ranges = np.asarray(parts[0].ranges_m, dtype=float)
         for j, p in enumerate(parts[1:], start=1):
             if not np.array_equal(np.asarray(p.stations_m, dtype=float), stations):
                 raise ValueError(f"BatchResult.concat: part {j} has drift stations "
                                  f"{np.asarray(p.stations_m).tolist()}, part 0 {stations.tolist()}")
+            if not np.array_equal(np.asarray(p.ranges_m, dtype=float), ranges):
+                raise ValueError(f"BatchResult.concat: part {j} has range spheres "
+                                 f"{np.asarray(p.ranges_m).tolist()}, part 0 {ranges.tolist()}")
         arrays = {k: np.concatenate([np.asarray(getattr(p, k)) for p in parts]) for k in cls.member_fields()}
         histories = None
         if all(p.histories is not None for p in parts):
@@ -209,7 +219,8 @@ class BatchResult:
             seen = list(dict.fromkeys(getattr(p, name) for p in parts))
             return seen[0] if len(seen) == 1 else "+".join(seen)
 
-        return cls(**arrays, stations_m=stations.copy(), histories=histories, kernel=joined("kernel"),
+        return cls(**arrays, stations_m=stations.copy(), ranges_m=ranges.copy(), histories=histories,
+                   kernel=joined("kernel"),
                    kernel_note=next((p.kernel_note for p in parts if p.kernel_note is not None), None),
                    parallel=joined("parallel"))
 
@@ -223,7 +234,8 @@ class BatchResult:
         a, b = int(a), int(b)
         arrays = {k: np.asarray(getattr(self, k))[a:b].copy() for k in self.member_fields()}
         histories = None if self.histories is None else [h.copy() for h in self.histories[a:b]]
-        return type(self)(**arrays, stations_m=np.asarray(self.stations_m).copy(), histories=histories,
+        return type(self)(**arrays, stations_m=np.asarray(self.stations_m).copy(),
+                          ranges_m=np.asarray(self.ranges_m).copy(), histories=histories,
                           kernel=self.kernel, kernel_note=self.kernel_note, parallel=self.parallel)
 
     def to_dict(self) -> dict:
@@ -237,4 +249,4 @@ class BatchResult:
         return d
 
 
-_BATCH_WIDE = frozenset({"stations_m", "histories", "kernel", "kernel_note", "parallel"})
+_BATCH_WIDE = frozenset({"stations_m", "ranges_m", "histories", "kernel", "kernel_note", "parallel"})

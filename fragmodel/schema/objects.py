@@ -131,6 +131,12 @@ def flight_tree(config: FlightConfig) -> dict[str, Any]:
     if not dataclasses.is_dataclass(config) or isinstance(config, type) or not hasattr(config, "stops"):
         raise SchemaError("", f"config must be a FlightConfig, got {type(config).__name__}", "flight")
     d = _plain(dataclasses.asdict(config))
+    integ = d["integrator"]
+    if integ.get("step", "fixed") != "fixed" or d.get("range_stations_m"):
+        raise SchemaError("integrator.step", "a scaled RK4 step and range spheres (hazard studies) have "
+                          "no place in the ensemble description yet", "flight")
+    for key in ("step", "lengths_per_step", "rad_per_step"):
+        integ.pop(key, None)  # the fixed step's defaults: not part of the stored tree
     return decode_flight({
         "stop": d["stops"], "environment": d["environment"], "integrator": d["integrator"],
         "output": {"drift_stations_m": d["drift_stations_m"], "history_every": d["history_every"]},

@@ -36,7 +36,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::fragmodel.aero.table.MachClampW
 
 FIELDS = ("stop_code", "time_s", "position_m", "velocity_m_s", "quaternion", "omega_body_rad_s", "steps",
           "rejected_steps", "mach_clamped_evaluations", "station_drift_m", "station_speed_m_s",
-          "station_angular_speed_rad_s", "station_time_s")
+          "station_angular_speed_rad_s", "station_time_s", "range_crossings")
 
 
 def _states(n, seed=7, speed=2500.0, spin=400.0):
@@ -116,6 +116,14 @@ CASES = {
         linear_field(), FlightConfig(stops=T_SHORT, drift_stations_m=(1.0, 2.0),
                                      environment=EnvironmentConfig(wind_m_s=(-50.0, 20.0, 0.0))),
         _states(6), {"time"}),
+    "scaled step, range spheres, rate damping, standard atmosphere, gravity, wind, ground": (
+        TABLE_DAMPED, FlightConfig(
+            stops=StopConditions(ground=True, time_s=0.05), rate_damping=True,
+            range_stations_m=(0.5, 1.0, 3.0, 7.0, 15.0, 40.0, 90.0),
+            integrator=IntegratorConfig(step="scaled", lengths_per_step=3.0, rad_per_step=0.2),
+            environment=EnvironmentConfig(atmosphere="standard", start_altitude_m=1.0, gravity=True,
+                                          wind_m_s=(5.0, -3.0, 0.0))),
+        _states(12, spin=2000.0) + np.r_[np.zeros(5), -30.0, np.zeros(7)], {"ground", "time"}),
     "no aerodynamics, gravity, ground": (
         NoAero(), FlightConfig(stops=StopConditions(ground=True),
                                environment=EnvironmentConfig(start_altitude_m=0.2, gravity=True)),

@@ -58,7 +58,10 @@ def test_every_default_equals_the_dataclass_default():
     env = fields(EnvironmentConfig)
     assert _defaults("environment") == {**env, "wind_m_s": list(env["wind_m_s"])}
     integ = fields(IntegratorConfig)
-    assert _defaults("integrator") == {k: v for k, v in integ.items() if k != "control"}
+    # the scaled RK4 step (hazard studies) is not part of the ensemble description: flight_tree
+    # refuses a config that uses it and drops its fixed-step defaults
+    hazard_only = {"control", "step", "lengths_per_step", "rad_per_step"}
+    assert _defaults("integrator") == {k: v for k, v in integ.items() if k not in hazard_only}
     assert _defaults("integrator.control") == fields(StepControl)
     flight = fields(FlightConfig)
     out = _defaults("output")

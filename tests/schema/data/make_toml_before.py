@@ -46,11 +46,19 @@ DOCS = {
 }
 
 
+# Fields added after the snapshot, with the values that mean "as before" (issue 22's scaled RK4
+# step and range spheres): left out at those values, so that the snapshot still compares.
+ADDED_LATER = {"IntegratorConfig": {"step": "fixed", "lengths_per_step": 4.0, "rad_per_step": 0.2},
+               "FlightConfig": {"range_stations_m": ()}}
+
+
 def _plain(v):
     import numpy as np
 
     if dataclasses.is_dataclass(v):
-        fields = {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        later = ADDED_LATER.get(type(v).__name__, {})
+        fields = {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)
+                  if not (f.name in later and getattr(v, f.name) == later[f.name])}
         return {"__type__": type(v).__name__, **fields}
     if isinstance(v, dict):
         return {k: _plain(x) for k, x in v.items()}
