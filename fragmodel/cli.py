@@ -17,6 +17,7 @@ _COMMAND_MODULES = (
     "fragmodel.aero.cli",
     "fragmodel.flight.cli",
     "fragmodel.ensemble.cli",
+    "fragmodel.hazard.cli",
 )
 
 

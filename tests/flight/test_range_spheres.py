@@ -52,8 +52,8 @@ def test_straight_line_crossings_are_exact(kernel, step):
     np.testing.assert_array_equal(r.ranges_m, radii)
     # Straight lines at constant speed: RK4 and its Hermite interpolant are exact for them; the
     # root finder stops at 1e-12 of a step (event_theta_tol), so 1e-10 relative covers it.
-    np.testing.assert_allclose(rc[:, :, K.RS_TIME], np.broadcast_to(radii / 800.0, (n, radii.size)), rtol=1e-10,
-                               err_msg="crossing time R / v (straight line, exact up to the locator's 1e-12 step)")
+    np.testing.assert_allclose(rc[:, :, K.RS_TIME], np.broadcast_to(radii / 800.0, (n, radii.size)),
+                               rtol=1e-10, err_msg="crossing time R / v (straight line, exact)")
     np.testing.assert_allclose(rc[:, :, K.RS_X:K.RS_Z + 1], radii[None, :, None] * d[:, None, :], rtol=1e-9,
                                atol=1e-9, err_msg="crossing point R d")
     np.testing.assert_allclose(rc[:, :, K.RS_SPEED], 800.0, rtol=1e-13, err_msg="speed is constant")
@@ -111,9 +111,11 @@ def _ballistic(step: str, **kw):
     y[0, 6] = 1.0
     integ = IntegratorConfig(step=step, **kw) if step == "scaled" else IntegratorConfig(**kw)
     cfg = FlightConfig(stops=StopConditions(ground=True), integrator=integ,
-                       environment=EnvironmentConfig(atmosphere="standard", gravity=True, start_altitude_m=1.0),
+                       environment=EnvironmentConfig(atmosphere="standard", gravity=True,
+                                                     start_altitude_m=1.0),
                        range_stations_m=(100.0, 400.0))
-    return fly_batch(Body(0.01, np.eye(3) * 1e-7), ConstantDrag(1.0, 1.3e-4), y, cfg, workers=1, progress=False)
+    return fly_batch(Body(0.01, np.eye(3) * 1e-7), ConstantDrag(1.0, 1.3e-4), y, cfg, workers=1,
+                     progress=False)
 
 
 def test_scaled_step_converges_to_the_fixed_step_at_fourth_order():
