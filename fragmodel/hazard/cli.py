@@ -50,7 +50,8 @@ Files written into --out:
   hazard.nc          netCDF maps over (range_m, azimuth_deg): inflight_density_m2,
                      hazardous_inflight_density_m2, ground_density_m2, hazardous_ground_density_m2
                      (m^-2), p_hit (1), cell_area_m2 (m^2)
-  members.parquet    one row per member: weight, mass, launch, stop reason, impact
+  members.parquet    one row per member: weight, mass, launch, stop reason, impact, and its
+                     crossings as list columns (cross_range_m, cross_energy_j, ...)
   crossings.parquet  one row per member and range sphere crossed: time, speed, energy, angles
   fig_*.png, report.html   the figures and one self-contained page
 

@@ -18,9 +18,12 @@
     ``xarray.open_dataset(path)``.
 ``members.parquet``
     One row per member: the (n,) columns of :meth:`HazardMembers.columns` (weights, launch,
-    flight end, impacts), each field with its ``unit`` in the field metadata, and two columns
+    flight end, impacts), each field with its ``unit`` in the field metadata, two columns
     summarising its crossings: ``n_crossings`` (spheres crossed) and ``max_cross_range_m``
-    (radius of the furthest sphere crossed, NaN if none).
+    (radius of the furthest sphere crossed, NaN if none), and the crossings themselves as list
+    columns, one entry per sphere crossed, innermost first: ``cross_range_m`` and every
+    ``cross_*`` (the values of crossings.parquet's rows, so members.parquet alone holds the
+    weights, crossings and impacts).
 ``crossings.parquet``
     The crossings in **long form**, one row per (member, sphere crossed), for the crossed spheres
     only: ``member``, ``ring`` (index of the sphere, 0 = innermost), ``range_m`` (its radius),
@@ -79,7 +82,8 @@ COLUMN_UNITS = {
     "impact_x_m": "m", "impact_y_m": "m", "impact_range_m": "m", "impact_azimuth_deg": "deg",
     "impact_speed_m_s": "m/s", "impact_energy_j": "J", "impact_angle_deg": "deg below the horizontal",
     "final_angular_speed_deg_s": "deg/s", "mach_clamped": "", "subsonic": "", "n_crossings": "",
-    "max_cross_range_m": "m", "ring": "", "range_m": "m", "cross_time_s": "s", "cross_speed_m_s": "m/s",
+    "max_cross_range_m": "m", "cross_range_m": "m", "ring": "", "range_m": "m", "cross_time_s": "s",
+    "cross_speed_m_s": "m/s",
     "cross_energy_j": "J", "cross_azimuth_deg": "deg", "cross_elevation_deg": "deg",
     "cross_path_angle_deg": "deg below the horizontal",
 }
@@ -91,6 +95,8 @@ COLUMN_UNITS = {
 def _arrow_array(v):
     import pyarrow as pa
 
+    if isinstance(v, pa.Array):
+        return v
     a = np.asarray(v)
     if a.dtype == object or a.dtype.kind in "US":
         return pa.array([None if x is None else str(x) for x in a.tolist()], type=pa.string())
@@ -122,8 +128,24 @@ def members_table(members: HazardMembers):
         cols["max_cross_range_m"] = np.where(np.isfinite(far), far, np.nan)
     else:
         cols["max_cross_range_m"] = np.full(members.n, np.nan)
+    cols.update(_crossing_lists(members, crossed))
     return _table(cols, {"range_m": r, "columns": list(MEMBER_COLUMNS),
                          "crossings": "crossings.parquet (long form: member, ring, range_m, cross_*)"})
+
+
+def _crossing_lists(members: HazardMembers, crossed: np.ndarray) -> dict:
+    """Each member's crossings as list columns (the spheres it crossed, innermost first):
+    ``cross_range_m`` and every ``cross_*`` (the same values as crossings.parquet's rows)."""
+    import pyarrow as pa
+
+    i, k = np.nonzero(crossed)  # member-major order: each member's spheres in a row, inner first
+    offsets = pa.array(np.concatenate([[0], np.cumsum(crossed.sum(axis=1))]).astype(np.int32))
+    r = np.asarray(members.range_m, dtype=float)
+    out = {"cross_range_m": pa.ListArray.from_arrays(offsets, pa.array(r[k] if r.size else np.zeros(0)))}
+    for name in CROSSING_COLUMNS:
+        vals = np.asarray(getattr(members, name), dtype=float)[i, k]
+        out[name] = pa.ListArray.from_arrays(offsets, pa.array(vals))
+    return out
 
 
 def crossings_table(members: HazardMembers):

@@ -223,6 +223,15 @@ def test_members_parquet_reads_back_with_the_columns(written):
     np.testing.assert_allclose(meta, res.members.range_m)
     crossed = np.isfinite(res.members.cross_time_s)
     np.testing.assert_array_equal(t["n_crossings"].to_numpy(), crossed.sum(1))
+    # the crossings themselves, as list columns: members.parquet alone holds weights, crossings
+    # and impacts (issue 22)
+    m = res.members
+    lists = t["cross_energy_j"].to_pylist()
+    ranges = t["cross_range_m"].to_pylist()
+    for i in range(res.n):
+        k = np.flatnonzero(crossed[i])
+        np.testing.assert_array_equal(np.asarray(lists[i], dtype=float), m.cross_energy_j[i, k])
+        np.testing.assert_array_equal(np.asarray(ranges[i], dtype=float), m.range_m[k])
 
 
 def test_crossings_parquet_is_long_form_of_the_crossed_spheres(written):
