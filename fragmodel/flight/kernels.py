@@ -411,6 +411,21 @@ def _locate(kind, threshold, lo, hi, glo, ghi, t0, h, start_alt, method, y0, y1,
 
 
 @nb.njit(**_LEAF)
+def _crossing(kind, threshold, g_end, theta_end, t0, h, start_alt, method, y0, y1, f0, f1,
+              k1, k2, k3, k4, k5, k6, k7, ybuf, theta_tol, max_iter):
+    """Where in the step ``[0, theta_end]`` a drift station or range sphere (event ``kind`` at
+    ``threshold``, event value ``g_end <= 0`` at ``theta_end``) is passed: 0 when it is already
+    passed at the step's start, else the located root. ``ybuf`` gets the state there."""
+    g0 = _event_value(kind, threshold, t0, y0, start_alt)
+    th = 0.0
+    if g0 > 0.0:
+        th = _locate(kind, threshold, 0.0, theta_end, g0, g_end, t0, h, start_alt, method, y0, y1, f0, f1,
+                     k1, k2, k3, k4, k5, k6, k7, ybuf, theta_tol, max_iter)
+    _interpolate(method, th, h, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf)
+    return th
+
+
+@nb.njit(**_LEAF)
 def _record_station(st_out, i, j, t, y):
     st_out[i, j, ST_DRIFT] = math.sqrt(y[IY] ** 2 + y[IZ] ** 2)
     st_out[i, j, ST_SPEED] = math.sqrt(y[IVX] ** 2 + y[IVY] ** 2 + y[IVZ] ** 2)
@@ -745,15 +760,9 @@ def run_batch(state, members, aero, environment, integration):
                 x_end = y1[IX]
             while next_station[i] < nst and stations[next_station[i]] <= x_end:
                 j = next_station[i]
-                g0 = _event_value(EVENT_STATION, stations[j], t0, y0, start_alt)
-                if g0 <= 0.0:
-                    th = 0.0
-                else:
-                    gend = stations[j] - x_end
-                    th = _locate(EVENT_STATION, stations[j], 0.0, theta_end, g0, gend, t0, h,
-                                 start_alt, method, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf,
-                                 theta_tol, max_iter)
-                _interpolate(method, th, h, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf)
+                th = _crossing(EVENT_STATION, stations[j], stations[j] - x_end, theta_end, t0, h,
+                               start_alt, method, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf,
+                               theta_tol, max_iter)
                 _record_station(st_out, i, j, t0 + th * h, ybuf)
                 next_station[i] += 1
             if nrs > 0:
@@ -763,15 +772,9 @@ def run_batch(state, members, aero, environment, integration):
                     r_end = math.sqrt(y1[IX] ** 2 + y1[IY] ** 2 + y1[IZ] ** 2)
                 while next_range[i] < nrs and ranges[next_range[i]] <= r_end:
                     j = next_range[i]
-                    g0 = _event_value(EVENT_RANGE, ranges[j], t0, y0, start_alt)
-                    if g0 <= 0.0:
-                        th = 0.0
-                    else:
-                        gend = ranges[j] - r_end
-                        th = _locate(EVENT_RANGE, ranges[j], 0.0, theta_end, g0, gend, t0, h,
-                                     start_alt, method, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf,
-                                     theta_tol, max_iter)
-                    _interpolate(method, th, h, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf)
+                    th = _crossing(EVENT_RANGE, ranges[j], ranges[j] - r_end, theta_end, t0, h,
+                                   start_alt, method, y0, y1, f0, f1, k1, k2, k3, k4, k5, k6, k7, ybuf,
+                                   theta_tol, max_iter)
                     _record_range(rs_out, i, j, t0 + th * h, ybuf)
                     next_range[i] += 1
             steps[i] += 1

@@ -769,6 +769,17 @@ def _event_value_lane(kind, threshold, t, Y, l, start_alt):
 
 
 @nb.njit(**_LANE_LEAF)
+def _lane_out(Y0, Y1, F0, F1, l, y0, y1, f0, f1):
+    """Lane ``l``'s states and derivatives at a step's start and end into the scalar kernel's
+    vectors (for its event and station routines)."""
+    for c in range(STATE_SIZE):
+        y0[c] = Y0[c * KS + l]
+        y1[c] = Y1[c * KS + l]
+        f0[c] = F0[c * KS + l]
+        f1[c] = F1[c * KS + l]
+
+
+@nb.njit(**_LANE_LEAF)
 def _range_threshold(ranges, j, nrs):
     """The screen's threshold on ``|r|^2`` for range sphere ``j`` (inf when none is left): a
     relative 1e-12 below ``R^2``, far more than the rounding of ``x^2 + y^2 + z^2`` against the
@@ -1035,11 +1046,7 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 g1 = _event_value_lane(kind, thresholds[kind], t1, Y1, l, start_alt)
                 if g1 <= 0.0:
                     if not copied:
-                        for c in range(STATE_SIZE):
-                            y0[c] = Y0[c * KS + l]
-                            y1[c] = Y1[c * KS + l]
-                            f0[c] = F0[c * KS + l]
-                            f1[c] = F1[c * KS + l]
+                        _lane_out(Y0, Y1, F0, F1, l, y0, y1, f0, f1)
                         copied = True
                     g0 = K._event_value(kind, thresholds[kind], t0, y0, start_alt)
                     th = K._locate(kind, thresholds[kind], 0.0, 1.0, g0, g1, t0, hl, start_alt,
@@ -1055,22 +1062,12 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                 x_end = Y1[IX * KS + l]
             while next_station[i] < nst and stations[next_station[i]] <= x_end:
                 if not copied:
-                    for c in range(STATE_SIZE):
-                        y0[c] = Y0[c * KS + l]
-                        y1[c] = Y1[c * KS + l]
-                        f0[c] = F0[c * KS + l]
-                        f1[c] = F1[c * KS + l]
+                    _lane_out(Y0, Y1, F0, F1, l, y0, y1, f0, f1)
                     copied = True
                 j = next_station[i]
-                g0 = K._event_value(K.EVENT_STATION, stations[j], t0, y0, start_alt)
-                if g0 <= 0.0:
-                    th = 0.0
-                else:
-                    gend = stations[j] - x_end
-                    th = K._locate(K.EVENT_STATION, stations[j], 0.0, theta_end, g0, gend, t0, hl,
-                                   start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
-                                   ybuf, theta_tol, max_iter)
-                K._interpolate(K.METHOD_RK4, th, hl, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
+                th = K._crossing(K.EVENT_STATION, stations[j], stations[j] - x_end, theta_end, t0, hl,
+                                 start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf,
+                                 theta_tol, max_iter)
                 K._record_station(st_out, i, j, t0 + th * hl, ybuf)
                 next_station[i] += 1
             NEXTX[l] = stations[next_station[i]] if next_station[i] < nst else np.inf
@@ -1081,22 +1078,12 @@ def run_lanes(state, members, aero, coefp, environment, integration, lanes):
                     r_end = math.sqrt(Y1[IX * KS + l] ** 2 + Y1[IY * KS + l] ** 2 + Y1[IZ * KS + l] ** 2)
                 while next_range[i] < nrs and ranges[next_range[i]] <= r_end:
                     if not copied:
-                        for c in range(STATE_SIZE):
-                            y0[c] = Y0[c * KS + l]
-                            y1[c] = Y1[c * KS + l]
-                            f0[c] = F0[c * KS + l]
-                            f1[c] = F1[c * KS + l]
+                        _lane_out(Y0, Y1, F0, F1, l, y0, y1, f0, f1)
                         copied = True
                     j = next_range[i]
-                    g0 = K._event_value(K.EVENT_RANGE, ranges[j], t0, y0, start_alt)
-                    if g0 <= 0.0:
-                        th = 0.0
-                    else:
-                        gend = ranges[j] - r_end
-                        th = K._locate(K.EVENT_RANGE, ranges[j], 0.0, theta_end, g0, gend, t0, hl,
-                                       start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
-                                       ybuf, theta_tol, max_iter)
-                    K._interpolate(K.METHOD_RK4, th, hl, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz, ybuf)
+                    th = K._crossing(K.EVENT_RANGE, ranges[j], ranges[j] - r_end, theta_end, t0, hl,
+                                     start_alt, K.METHOD_RK4, y0, y1, f0, f1, kz, kz, kz, kz, kz, kz, kz,
+                                     ybuf, theta_tol, max_iter)
                     K._record_range(rs_out, i, j, t0 + th * hl, ybuf)
                     next_range[i] += 1
                 NEXTR2[l] = _range_threshold(ranges, next_range[i], nrs)

@@ -68,7 +68,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -816,17 +815,10 @@ def parse_hazard(tree: dict, base_dir: Path | None = None, *, path: str | None =
 
 def load_hazard(path) -> HazardConfig:
     """Read and parse a hazard study TOML file; errors are ``"<file>: <key path>: <problem>"``."""
+    from fragmodel.tomlfile import read_toml_file
+
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such hazard study file")
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: is a directory, expected a hazard study TOML file")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a text (UTF-8) file") from None
+    doc = read_toml_file(path, "hazard study")
     try:
         return parse_hazard(doc, path.parent, path=str(path))
     except ValueError as exc:

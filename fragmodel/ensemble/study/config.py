@@ -25,7 +25,6 @@ A study without ``[analyses]`` runs the orientation ensemble only; a study with 
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -358,15 +357,7 @@ def parse_study(doc: dict, source: str = "<study>", base_dir: Path | None = None
 
 def load_study(path) -> StudyConfig:
     """Read and parse a study TOML file."""
+    from fragmodel.tomlfile import read_toml_file
+
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such study file")
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: is a directory, expected a study TOML file")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a text (UTF-8) file") from None
-    return parse_study(doc, str(path), path.parent)
+    return parse_study(read_toml_file(path, "study"), str(path), path.parent)
