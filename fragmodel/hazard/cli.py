@@ -29,7 +29,7 @@ Sections of CONFIG.toml (defaults in brackets; all but [source] optional):
   [[shapes]]   kind = "example" | "chunky" | "plate" | "rod" | "mesh"; fraction [1] (shares,
                normalised); seed [0] (synthetic kinds); mesh, length_unit (mesh);
                density_kg_m3 [7800]; table = "T.npz" (else built); name   [one example shape]
-  [aero]       kind = "table" | "none" | "constant_drag" ["table"]; mach [0.05, 0.5, 0.8, 1.2, 2, 3,
+  [aero]       kind = "table" | "none" | "constant_drag" ["table"]; mach [0.01, 0.5, 0.8, 1.2, 2, 3,
                4.5, 6.5, 9] (below 1.2 extrapolated, flagged); step_deg [15]; rate_damping
                [true]; cd (constant_drag, on the presented area S/4)
   [flight]     gravity [true]; atmosphere "standard" | "constant" ["standard"]; ground [true];

@@ -37,7 +37,7 @@ fragment) | ``"chunky"`` | ``"plate"`` | ``"rod"`` (synthetic, with ``seed`` = 0
 [aero]); ``name`` (optional, unique; default from kind and seed or the mesh file).
 
 ``[aero]``: ``kind`` = ``"table"`` (default) | ``"none"`` | ``"constant_drag"``. table:
-``mach`` = [0.05, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0] (the values below 1.2 are extrapolated by
+``mach`` = [0.01, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0] (the values below 1.2 are extrapolated by
 the table builder and flagged), ``step_deg`` = 15 (deg, the orientation grid),
 ``rate_damping`` = true. constant_drag: ``cd`` (on the presented area S/4, required).
 
@@ -98,7 +98,7 @@ SOURCE_KINDS = ("cylinder", "zones", "isotropic")
 SHAPE_KINDS = ("example", "chunky", "plate", "rod", "mesh")
 AERO_KINDS = ("table", "none", "constant_drag")
 #: Mach numbers of a built table; below 1.2 the table builder extrapolates (and says so).
-DEFAULT_MACH = (0.05, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0)
+DEFAULT_MACH = (0.01, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0)
 #: A grid with more rings than this is refused (the crossings are n x rings per quantity).
 MAX_RINGS = 1000
 

@@ -67,7 +67,7 @@ def test_defaults_are_the_documented_ones():
     assert [(s.kind, s.fraction) for s in cfg.shapes] == [("example", 1.0)]
     a = cfg.aero
     assert (a.kind, a.mach, a.step_deg, a.rate_damping) == ("table", DEFAULT_MACH, 15.0, True)
-    assert DEFAULT_MACH == (0.05, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0)
+    assert DEFAULT_MACH == (0.01, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0)
     f = cfg.flight
     assert (f.gravity, f.atmosphere, f.ground, f.time_s, f.step) == (True, "standard", True, 120.0, "scaled")
     assert (f.lengths_per_step, f.rad_per_step, f.dt_max_s, f.dt_s) == (8.0, 0.8, 0.01, 1e-5)
