@@ -13,7 +13,12 @@ bundled example fragment, scaled to their Mott masses), random attitudes, launch
 Each case ``--runs`` times, median of the process CPU time (the steadier figure on a shared
 machine), M steps per CPU second.
 
+``--code-path`` separates the damped code path's cost from the damped dynamics: the fixed step in
+constant air with the real rate derivatives, with the same table's derivatives set to zero (the
+damped code path, the undamped dynamics) and without them (the undamped path).
+
     .venv/bin/python bench/bench_hazard_kernel.py --runs 3
+    .venv/bin/python bench/bench_hazard_kernel.py --code-path --time 0.1
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--time", type=float, default=0.3, help="seconds of flight per member (default 0.3)")
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--code-path", action="store_true",
+                    help="only the damped code path against the undamped one (zeroed derivatives)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     from fragmodel.flight import (
@@ -61,7 +68,35 @@ def main() -> None:
     scale = np.cbrt(field.mass_kg / m0)
     body = Body(m0, shape.fragment.mass.inertia_kg_m2)
     stop = StopConditions(time_s=args.time)
+
+    def cpu_rate(aero, c) -> tuple[int, float]:
+        fly_batch(body, aero, y0[:4], c, scale=scale[:4], workers=1, progress=False)
+        cpu = []
+        for _ in range(args.runs):
+            t0 = time.process_time()
+            r = fly_batch(body, aero, y0, c, scale=scale, workers=1, progress=False)
+            cpu.append(time.process_time() - t0)
+        return int(r.steps.sum()), statistics.median(cpu)
+
     print(f"{args.n} members, {args.time} s of flight each, one core, CPU median of {args.runs}")
+    if args.code_path:
+        from fragmodel.aero.table import CoefficientTable
+
+        t = shape.aero
+        zero = CoefficientTable(t.mach, t.alpha_deg, t.beta_deg, t.coefficients, t.reference_area_m2,
+                                t.reference_length_m, moment_center_m=t.moment_center_m,
+                                damping=np.zeros_like(t.damping))
+        env = EnvironmentConfig(atmosphere="constant", start_altitude_m=1.0, gravity=True)
+        print("| case | steps | CPU | ns per step |")
+        print("|---|---|---|---|")
+        cases = (("rate derivatives", t, True), ("zeroed derivatives, damped path", zero, True),
+                 ("undamped path", t, False))
+        for name, aero, damping in cases:
+            c = FlightConfig(stops=stop, integrator=IntegratorConfig(dt_s=1e-5), rate_damping=damping,
+                             environment=env)
+            steps, med = cpu_rate(aero, c)
+            print(f"| {name} | {steps:,} | {med:.2f} s | {med / steps * 1e9:.0f} |", flush=True)
+        return
     print("| table | atmosphere | step | steps | CPU | M steps/s |")
     print("|---|---|---|---|---|---|")
     for damping in (True, False):
@@ -72,14 +107,7 @@ def main() -> None:
                 c = FlightConfig(stops=stop, integrator=integ, rate_damping=damping,
                                  environment=EnvironmentConfig(atmosphere=atm, start_altitude_m=1.0,
                                                                gravity=True))
-                fly_batch(body, shape.aero, y0[:4], c, scale=scale[:4], workers=1, progress=False)
-                cpu = []
-                for _ in range(args.runs):
-                    t0 = time.process_time()
-                    r = fly_batch(body, shape.aero, y0, c, scale=scale, workers=1, progress=False)
-                    cpu.append(time.process_time() - t0)
-                med = statistics.median(cpu)
-                steps = int(r.steps.sum())
+                steps, med = cpu_rate(shape.aero, c)
                 print(f"| {'damped' if damping else 'undamped'} | {atm} | {step} | {steps:,} | {med:.2f} s "
                       f"| {steps / med / 1e6:.2f} |", flush=True)
 
