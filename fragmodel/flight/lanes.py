@@ -655,12 +655,8 @@ def _stage_lanes(Y0, F, YT, w, A):
 
 
 @nb.njit(**_LANE_LEAF)
-def _combine_lanes(Y0, K1, K2, K3, K4, Y1, w, HL):
-    """:func:`_combine` with a per-lane step ``HL``."""
-    for c in range(STATE_SIZE):
-        for l in range(w):
-            i = c * KS + l
-            Y1[i] = Y0[i] + HL[l] / 6.0 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i])
+def _normalise_lanes(Y1, w):
+    """Every lane's quaternion divided by its norm (the scalar kernel's ``_normalise_quaternion``)."""
     for l in range(w):
         n = math.sqrt(Y1[IQW * KS + l] ** 2 + Y1[IQX * KS + l] ** 2 + Y1[IQY * KS + l] ** 2
                       + Y1[IQZ * KS + l] ** 2)
@@ -669,6 +665,16 @@ def _combine_lanes(Y0, K1, K2, K3, K4, Y1, w, HL):
         Y1[IQX * KS + l] *= inv
         Y1[IQY * KS + l] *= inv
         Y1[IQZ * KS + l] *= inv
+
+
+@nb.njit(**_LANE_LEAF)
+def _combine_lanes(Y0, K1, K2, K3, K4, Y1, w, HL):
+    """:func:`_combine` with a per-lane step ``HL``."""
+    for c in range(STATE_SIZE):
+        for l in range(w):
+            i = c * KS + l
+            Y1[i] = Y0[i] + HL[l] / 6.0 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i])
+    _normalise_lanes(Y1, w)
 
 
 @nb.njit(**_LANE_LEAF)
@@ -699,6 +705,9 @@ def _combine(Y0, K1, K2, K3, K4, Y1, w, h):
         for l in range(w):
             i = c * KS + l
             Y1[i] = Y0[i] + h / 6.0 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i])
+    # the normalisation stays written out here, as issue 13 tuned this loop (_normalise_lanes
+    # serves the scaled step; a 3-run comparison with the call here was 8 % slower once, inside
+    # the machine's scatter, so it was not changed)
     for l in range(w):
         n = math.sqrt(Y1[IQW * KS + l] ** 2 + Y1[IQX * KS + l] ** 2 + Y1[IQY * KS + l] ** 2
                       + Y1[IQZ * KS + l] ** 2)

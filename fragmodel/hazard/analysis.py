@@ -139,6 +139,16 @@ class Analysis:
         return out
 
 
+def map_array(analysis, name: str) -> np.ndarray:
+    """The (nr, ns) map ``name`` of an :class:`Analysis` (or of an object with the attribute, or
+    with ``maps`` as a method or dict), as a float array: what the files and figures read."""
+    v = getattr(analysis, name, None)
+    if v is None:
+        maps = analysis.maps() if callable(analysis.maps) else analysis.maps
+        v = maps[name]
+    return np.asarray(v, dtype=float)
+
+
 def _array(members, name: str, shape: tuple) -> np.ndarray:
     if not hasattr(members, name):
         raise ValueError(f"members.{name}: missing")

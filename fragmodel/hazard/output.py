@@ -44,6 +44,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from fragmodel.hazard.analysis import map_array
 from fragmodel.hazard.result import CROSSING_COLUMNS, MEMBER_COLUMNS, HazardMembers
 from fragmodel.jsonsafe import to_jsonable
 
@@ -198,14 +199,6 @@ def write_hazard_json(result, path, *, extra: dict | None = None) -> Path:
 # ----------------------------------------------------------------------------- netCDF
 
 
-def _analysis_map(analysis, name: str) -> np.ndarray:
-    v = getattr(analysis, name, None)
-    if v is None:
-        maps = analysis.maps() if callable(analysis.maps) else analysis.maps
-        v = maps[name]
-    return np.asarray(v, dtype=float)
-
-
 def _attr(v) -> Any:
     """A netCDF attribute value: None -> NaN, bool -> int, lists -> float arrays."""
     if v is None:
@@ -253,7 +246,7 @@ def hazard_dataset(result):
             attrs["cell_measures"] = "area: cell_area_m2"
         elif name != "p_hit":
             attrs["cell_measures"] = "area: sphere_area_m2"
-        ds[name] = (dims, _analysis_map(a, name), attrs)
+        ds[name] = (dims, map_array(a, name), attrs)
     hfd = a.to_dict().get("hfd_m") or {}
     by = _attr(hfd.get("by_sector"))
     if np.size(by) == az.size:

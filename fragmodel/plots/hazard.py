@@ -30,6 +30,7 @@ from matplotlib.lines import Line2D
 from matplotlib.projections.polar import PolarAxes
 from matplotlib.ticker import FixedLocator, FuncFormatter
 
+from fragmodel.hazard.analysis import map_array
 from fragmodel.plots.ensemble import STYLE, FigureStyle, _figure, _log_ticks, _save
 
 __all__ = [
@@ -408,14 +409,6 @@ def pooled_density_interval(members, grid, energy_j: float, *, resamples: int = 
     return out
 
 
-def _map(analysis, name: str) -> np.ndarray:
-    v = getattr(analysis, name, None)
-    if v is None:
-        maps = analysis.maps() if callable(analysis.maps) else analysis.maps
-        v = maps[name]
-    return np.asarray(v, dtype=float)
-
-
 def _tp12_curve(result, r: np.ndarray):
     """TP-12's density curve from the inputs of ``result.tp12`` (None if it cannot be drawn)."""
     import inspect
@@ -445,7 +438,7 @@ def hazard_figures(result, out_dir, *, style: FigureStyle = STYLE,
     tp12_m = (result.tp12 or {}).get("hfd_m")
     policy_m = (result.policy or {}).get("hfd_m")
     r = np.asarray(g.centres_m, dtype=float)
-    q = _map(a, "hazardous_inflight_density_m2")
+    q = map_array(a, "hazardous_inflight_density_m2")
     figs = {name: out / file for name, file in FIGURE_FILES.items()}
     plot_hazard_map(
         figs["hazard_map"], g.edges_m, g.azimuth_edges_deg, q, criterion_m2=crit.density_m2,
