@@ -9,10 +9,18 @@
 * The member insert rate PostgreSQL sustains on this path (the batch's executemany INSERT with
   ON CONFLICT DO NOTHING RETURNING), rows/s.
 
+* ``--rate N [N ...]`` (issue 23's "Done when"): for each ensemble size N, the bare rate
+  (``run_members`` on all cores, the members of the same spec: what ``fragmodel study`` computes)
+  and the catalogue's rate (POST to ``done``, two ``fragcat worker --concurrency 1`` processes on
+  the service's DEFAULT job settings, workers already warm), side by side, alternating, and their
+  ratio. Example fragment, Newtonian table at Mach 3 / 6 on a 10-degree grid, 2.5 -> 1 km/s,
+  RK4 dt = 1e-5 s. Sections A-C are skipped with ``--rate``.
+
 Needs PostgreSQL at 127.0.0.1:5432 (user postgres, trust) and redis-server on PATH (a private
 one is started). Uses a throw-away database.
 
     .venv/bin/python bench/bench_fleet.py --repeats 3
+    .venv/bin/python bench/bench_fleet.py --rate 20000 100000 --repeats 3
 """
 
 from __future__ import annotations
@@ -64,7 +72,18 @@ def main() -> int:
     ap.add_argument("--members", type=int, default=1000, help="members of the end-to-end ensembles")
     ap.add_argument("--batch", type=int, default=100, help="members per job in the end-to-end runs")
     ap.add_argument("--step-deg", type=float, default=5.0)
+    ap.add_argument(
+        "--rate",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="N",
+        help="issue 23: bare vs catalogue members/s for ensembles of N members (skips A-C)",
+    )
+    ap.add_argument("--workers", type=int, default=2, help="fragcat worker processes for --rate")
     args = ap.parse_args()
+    if args.rate:
+        return rate(args)
 
     from fragmodel.ensemble.run import run_members
     from fragmodel.geometry import example_fragment_path
@@ -212,6 +231,135 @@ def main() -> int:
             f"{statistics.median(rates):,.0f} rows/s "
             f"(runs {', '.join(f'{x:,.0f}' for x in rates)}), one connection"
         )
+        print(f"\nload average at end: {os.getloadavg()}")
+    finally:
+        fleet.close()
+    return 0
+
+
+def _default_job_settings() -> dict:
+    """The service's own defaults for everything the test fleet overrides (lease, reaper, retry,
+    batch size): the catalogue is measured as deployed, not as the fault tests tune it."""
+    from services.catalog.settings import Settings
+
+    keys = (
+        "job_lease_s",
+        "reaper_interval_s",
+        "job_retry_base_s",
+        "job_retry_cap_s",
+        "job_resend_after_s",
+        "aero_chunk_directions",
+        "broker_visibility_timeout_s",
+    )
+    out = {k: Settings.model_fields[k].default for k in keys}
+    out["ensemble_batch_size"] = Settings.model_fields["ensemble_batch_size"].default  # None: from cost
+    return out
+
+
+def _phases(workers, ensemble_id: int, wall_s: float) -> None:
+    """Where the last catalogue run's worker time went, from the workers' batch log lines."""
+    import re
+
+    pat = re.compile(
+        rf"batch of ensemble {ensemble_id} members \d+-\d+: fly ([\d.]+) s, write and commit "
+        r"([\d.]+) s \((\d+) inserted\), summary after ([\d.]+) s"
+    )
+    fly = write = summ = 0.0
+    n = 0
+    for w in workers:
+        for m in pat.finditer(w.log()):
+            fly += float(m[1])
+            write += float(m[2])
+            summ += float(m[4])
+            n += 1
+    avail = wall_s * len(workers)
+    print(
+        f"          worker time {avail:.1f} s: fly {fly:.1f} ({100 * fly / avail:.1f} %), write+commit "
+        f"{write:.1f} ({100 * write / avail:.1f} %), summary after {summ:.1f} "
+        f"({100 * summ / avail:.1f} %), the rest {avail - fly - write - summ:.1f} s "
+        f"({100 * (avail - fly - write - summ) / avail:.1f} %: claim, reads, broker, idle) over {n} batches",
+        flush=True,
+    )
+
+
+def rate(args) -> int:
+    from fragmodel.ensemble.run import run_members
+    from fragmodel.geometry import example_fragment_path
+    from services.catalog.blobs.store import BlobStore, make_backend
+    from services.catalog.ensembles.spec import _science
+
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    overrides = _default_job_settings()
+    overrides["max_ensemble_members"] = max(max(args.rate), 100_000)
+    print(f"catalogue settings: {overrides}", flush=True)
+    fleet = Fleet(("127.0.0.1", 5432), Path(tempfile.mkdtemp(prefix="fragcat-rate-")), **overrides)
+    try:
+        client = fleet.start_api()
+        path = Path(example_fragment_path())
+        fid = client.post(
+            "/fragments",
+            files={"mesh": (path.name, path.read_bytes(), "model/stl")},
+            data={"length_unit": "mm", "density_kg_m3": "7800", "name": "example"},
+        ).json()["id"]
+        workers = [
+            fleet.worker(queues="aero,trajectories", concurrency=1).wait_ready() for _ in range(args.workers)
+        ]
+        t = client.post(
+            f"/fragments/{fid}/aero-databases", json={"mach": [3.0, 6.0], "step_deg": 10.0}
+        ).json()
+        wait_until(lambda: client.get(t["url"]).json()["status"] == "ready", 600, "the table")
+        aid = t["id"]
+        blobs = BlobStore(make_backend(fleet.settings.blob_location, None))
+        # warm: every worker has flown a batch of this table (numba cache, table, spec)
+        warm = _ensemble(client, fid, aid, 400 * args.workers, 7)
+        _wait_done(fleet.direct_url, warm["id"])
+        with session_scope(fleet.direct_url) as s:
+            spec0 = _science(session=s, blobs=blobs, ensemble=s.get(Ensemble, warm["id"]))
+        run_members(spec0, indices=np.arange(200), workers=None, progress=False)  # warm the bare path
+        seed = 1000
+        print(f"\n{'members':>8}  {'bare s':>8}  {'bare m/s':>9}  {'cat s':>8}  {'cat m/s':>9}  ratio")
+        for n in args.rate:
+            bare, cat = [], []
+            for _ in range(args.repeats):
+                seed += 1
+                e = _ensemble(client, fid, aid, n, seed)
+                t0 = time.perf_counter()
+                _wait_done(fleet.direct_url, e["id"], timeout_s=3600)
+                cat.append(time.perf_counter() - t0)
+                with session_scope(fleet.direct_url) as s:
+                    spec = _science(session=s, blobs=blobs, ensemble=s.get(Ensemble, e["id"]))
+                t0 = time.perf_counter()
+                run_members(spec, indices=np.arange(n), workers=None, progress=False)
+                bare.append(time.perf_counter() - t0)
+                print(
+                    f"  run: bare {bare[-1]:.2f} s, catalogue {cat[-1]:.2f} s "
+                    f"(ratio {bare[-1] / cat[-1]:.3f})",
+                    flush=True,
+                )
+            b, c = statistics.median(bare), statistics.median(cat)
+            print(
+                f"{n:8d}  {b:8.2f}  {n / b:9.0f}  {c:8.2f}  {n / c:9.0f}  {b / c:.3f}  "
+                f"(medians of {args.repeats}; ratios per run "
+                f"{', '.join(f'{x / y:.3f}' for x, y in zip(bare, cat, strict=True))})",
+                flush=True,
+            )
+            with session_scope(fleet.direct_url) as s:
+                from services.catalog.jobs.models import Job
+
+                row = s.get(Ensemble, e["id"])
+                sizes = sorted(
+                    j.payload["stop"] - j.payload["start"]
+                    for j in s.query(Job).filter(Job.ensemble_id == row.id)
+                )
+                print(
+                    f"          last catalogue run: compute_time_s {row.compute_time_s:.1f} over "
+                    f"{args.workers} workers; {len(sizes)} jobs of {sizes[0]}-{sizes[-1]} members "
+                    f"(median {sizes[len(sizes) // 2]})",
+                    flush=True,
+                )
+            _phases(workers, row.id, cat[-1])
+        for w in workers:
+            w.stop()
         print(f"\nload average at end: {os.getloadavg()}")
     finally:
         fleet.close()

@@ -57,7 +57,11 @@ class Settings(BaseSettings):
     max_json_bytes : largest accepted JSON request body, bytes; default 1 MiB (JSON bodies are
         also refused above 64 levels of nesting, before they are parsed)
     max_ensemble_members : largest ``n`` (and ``n + additional``) of one ensemble
-    ensemble_batch_size : members per ensemble job
+    ensemble_batch_size : members per ensemble job; unset (the default), each ensemble's jobs are
+        sized from the measured cost of its first (probe) job to ``ensemble_job_target_s``
+    ensemble_job_target_s : seconds of computation per ensemble job when sized from cost
+        (default 1.5: ~1 % of it is the job's fixed cost, and progress shows every few seconds)
+    ensemble_job_max_members : largest ensemble job when sized from cost
     aero_chunk_directions : flow directions per aero-table job (one Mach number per job)
     max_table_points : largest computed table, in grid directions x Mach numbers (a 1-degree grid
         is 65,160 directions; the default 2,000,000 is ~30 Mach numbers at 1 degree, ~100 MB of
@@ -93,7 +97,9 @@ class Settings(BaseSettings):
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, gt=0)
     max_json_bytes: int = Field(default=1024 * 1024, gt=0)
     max_ensemble_members: int = Field(default=100_000, ge=1)
-    ensemble_batch_size: int = Field(default=50, ge=1)
+    ensemble_batch_size: int | None = Field(default=None, ge=1)
+    ensemble_job_target_s: float = Field(default=1.5, gt=0)
+    ensemble_job_max_members: int = Field(default=20_000, ge=1)
     aero_chunk_directions: int = Field(default=2048, ge=1)
     max_table_points: int = Field(default=2_000_000, ge=1)
     production: bool = False

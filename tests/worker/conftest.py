@@ -202,7 +202,8 @@ class Fleet:
         self.settings = Settings(**values)
         self.env = {k: v for k, v in os.environ.items() if not k.startswith("FRAGCAT_")}
         for k, v in values.items():
-            self.env[f"FRAGCAT_{k.upper()}"] = str(v)
+            if v is not None:  # None: the setting's default (unset in the environment)
+                self.env[f"FRAGCAT_{k.upper()}"] = str(v)
         self.env["PYTHONUNBUFFERED"] = "1"
         self.workers: list[WorkerProcess] = []
         self.app = None

@@ -143,7 +143,9 @@ def test_the_documented_fleet_runs_from_the_shell(pg_server, tmp_path):
         }
         assert "succeeded" in logs[1].read_text() and "succeeded" in logs[2].read_text()
         queues = {q["queue"]: q for q in call("GET", "/jobs/queues")["data"]}
-        assert queues["aero"]["done"] >= 2 and queues["trajectories"]["done"] == 3
+        # 120 members on the default plan (sized from cost): the probe job 0-63 and the one beside
+        # it, 64-119; nothing was left to plan
+        assert queues["aero"]["done"] >= 2 and queues["trajectories"]["done"] == 2
     finally:
         for p in procs:
             if p.poll() is None:

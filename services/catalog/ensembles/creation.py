@@ -2,8 +2,9 @@
 
 Member ``i`` of an ensemble draws from ``SeedSequence(root_seed, spawn_key=(i,))``
 (:func:`fragmodel.ensemble.spec.member_rng`), so batches may run in any order on any worker and
-``extend`` (members N..N+K-1) leaves the first N untouched. One ``ensemble_batch`` job per
-``FRAGCAT_ENSEMBLE_BATCH_SIZE`` members.
+``extend`` (members N..N+K-1) leaves the first N untouched. The members' jobs are sized from the
+measured cost of a probe job (:func:`_enqueue_batches`), or ``FRAGCAT_ENSEMBLE_BATCH_SIZE``
+members each when that is set.
 """
 
 from __future__ import annotations
@@ -21,21 +22,90 @@ from services.catalog.fragments import service as fragments
 from services.catalog.hashing import ensemble_input_hash, input_hash
 from services.catalog.jobs import service as jobs
 
+#: members of an ensemble's first job (the probe, whose measured cost sizes the rest) and of the
+#: second, flown beside it; the smallest job the plan makes (two lane groups of the kernel)
+PROBE_MEMBERS = 64
+#: seconds per member-step assumed when the probe ran in a cold process (its wall time then
+#: includes loading the compiled kernel): the lane kernel's one-core rate on the orientation
+#: study is 4-5 M member-steps/s (docs/benchmarks.md, issue 13)
+DEFAULT_SECONDS_PER_STEP = 0.25e-6
+#: the plan's last jobs shrink by this factor of what is left (guided self-scheduling): the
+#: workers run out of work within ~one small job of each other
+TAIL_SHARE = 4
 
-def _enqueue_batches(*, session: Session, ensemble: Ensemble, start: int, stop: int, batch: int) -> list[int]:
-    ids = []
-    for s in range(start, stop, batch):
-        e = min(stop, s + batch)
-        job_id, created = jobs.enqueue(
-            session=session,
-            kind="ensemble_batch",
-            input_hash=input_hash("ensemble/batch", {"ensemble": ensemble.input_hash, "start": s, "stop": e}),
-            payload={"start": s, "stop": e},
-            ensemble_id=ensemble.id,
+
+def member_cost_s(*, steps_per_member: float, seconds_per_step: float | None) -> float:
+    """Predicted seconds to fly one member: its steps (from the probe, exact: a member's steps
+    do not depend on the machine) times the seconds per member-step the probe measured, or
+    :data:`DEFAULT_SECONDS_PER_STEP` when that measurement was not clean."""
+    per_step = seconds_per_step if seconds_per_step and seconds_per_step > 0 else DEFAULT_SECONDS_PER_STEP
+    return max(1.0, steps_per_member) * per_step
+
+
+def plan_sizes(
+    *, start: int, stop: int, member_cost_s: float, target_s: float, max_members: int
+) -> list[tuple[int, int]]:
+    """Split the members ``[start, stop)`` into job ranges of about ``target_s`` seconds of
+    computation each (at ``member_cost_s`` a member), at least :data:`PROBE_MEMBERS` and at most
+    ``max_members`` members, and none above an eighth of the members (so that a small ensemble
+    still spreads over the workers); the last ranges shrink to a quarter of what is left, down
+    to :data:`PROBE_MEMBERS`, so that the workers finish together."""
+    total = stop - start
+    if total <= 0:
+        return []
+    size = int(round(target_s / max(member_cost_s, 1e-9)))
+    size = max(PROBE_MEMBERS, min(size, max_members, -(-total // 8)))
+    out, s = [], start
+    while s < stop:
+        left = stop - s
+        k = min(left, size, max(PROBE_MEMBERS, -(-left // TAIL_SHARE)))
+        out.append((s, s + k))
+        s += k
+    return out
+
+
+def enqueue_ranges(
+    *,
+    session: Session,
+    ensemble: Ensemble,
+    ranges,
+    plan_from: int | None = None,
+    plan_until: int | None = None,
+) -> list[int]:
+    """Enqueue one ``ensemble_batch`` job per member range ``(start, stop)``; the first one, with
+    ``plan_until``, plans the members ``[plan_from, plan_until)`` when it lands. Returns the ids of
+    the jobs created."""
+    items = []
+    for j, (s, e) in enumerate(ranges):
+        payload: dict = {"start": s, "stop": e}
+        if j == 0 and plan_until is not None:
+            payload.update(plan_from=plan_from, plan_until=plan_until)
+        items.append(
+            (input_hash("ensemble/batch", {"ensemble": ensemble.input_hash, "start": s, "stop": e}), payload)
         )
-        if created:
-            ids.append(job_id)
-    return ids
+    return jobs.enqueue_many(session=session, kind="ensemble_batch", jobs=items, ensemble_id=ensemble.id)
+
+
+def _enqueue_batches(
+    *, session: Session, ensemble: Ensemble, start: int, stop: int, batch: int | None
+) -> list[int]:
+    """The jobs of members ``[start, stop)``: ``batch`` members each when it is given
+    (``FRAGCAT_ENSEMBLE_BATCH_SIZE``); otherwise (the default) a probe job of
+    :data:`PROBE_MEMBERS` members, a second one beside it, and the rest planned by the probe
+    from its measured cost (:func:`plan_sizes`, about ``FRAGCAT_ENSEMBLE_JOB_TARGET_S`` each)."""
+    if batch is not None:
+        return enqueue_ranges(
+            session=session,
+            ensemble=ensemble,
+            ranges=[(s, min(stop, s + batch)) for s in range(start, stop, batch)],
+        )
+    first = (start, min(stop, start + PROBE_MEMBERS))
+    second = (first[1], min(stop, first[1] + PROBE_MEMBERS))
+    ranges = [first] + ([second] if second[1] > second[0] else [])
+    rest = ranges[-1][1]
+    if rest >= stop:
+        return enqueue_ranges(session=session, ensemble=ensemble, ranges=ranges)
+    return enqueue_ranges(session=session, ensemble=ensemble, ranges=ranges, plan_from=rest, plan_until=stop)
 
 
 def _check_n(n: object, max_members: int, field: str) -> None:
@@ -57,7 +127,7 @@ def create_ensemble(
     aero_database_id: int | None,
     tree: dict,
     max_members: int,
-    batch_size: int,
+    batch_size: int | None,
 ) -> tuple[Ensemble, bool, list[int]]:
     """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``.
 
@@ -135,7 +205,7 @@ def create_ensemble(
 
 
 def extend_ensemble(
-    *, session: Session, ensemble: Ensemble, additional: int, max_members: int, batch_size: int
+    *, session: Session, ensemble: Ensemble, additional: int, max_members: int, batch_size: int | None
 ) -> list[int]:
     """Grow the ensemble by ``additional`` members (N..N+K-1, same root seed); returns job ids."""
     if isinstance(additional, bool) or not isinstance(additional, int) or additional <= 0:

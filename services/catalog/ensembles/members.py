@@ -2,7 +2,7 @@
 as a ``fragmodel.ensemble.results.MemberResults`` (exports), and the rows a batch inserts.
 
 A batch inserts its members with ``ON CONFLICT (ensemble_id, member_index) DO NOTHING``
-(:mod:`services.catalog.ensembles.handlers`), :data:`INSERT_ROWS` rows per statement.
+(:func:`write_members`: COPY through a staging table on PostgreSQL, executemany on SQLite).
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from fragmodel.jsonsafe import to_jsonable
 from services.catalog.blobs.store import BlobStore
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.errors import Invalid, NotFound
@@ -194,58 +193,145 @@ def history(*, blobs: BlobStore, member: TrajectoryMember) -> dict:
     return blobs.get_arrays(member.history_sha256)
 
 
-def _member_rows(ensemble_id: int, results: MemberResults, history_shas: list[str | None]) -> list[dict]:
-    """The ``trajectory_members`` rows of a ``MemberResults`` (every column of ``MEMBER_COLUMNS``
-    that is not the ensemble's own: ``case`` is its label)."""
+def _finite_or_none(a: np.ndarray) -> list:
+    """``a.tolist()`` with every non-finite value None (what ``to_jsonable`` stores: null)."""
+    finite = np.isfinite(a)
+    if finite.all():
+        return a.tolist()
+    out = a.astype(object)
+    out[~finite] = None
+    return out.tolist()
+
+
+#: The ``trajectory_members`` columns a batch writes, in the order of :func:`member_columns`
+#: (every column but ``id``).
+MEMBER_WRITE_COLUMNS = (
+    "ensemble_id", "member_index", "scale", "initial_speed_m_s", "initial_angular_speed_rad_s",
+    "stop_reason", "time_s", "distance_m", "steps", "mach_clamped_evaluations",
+    "tumbling_alignment_max_axis", "tumbling_alignment_mid_axis", "tumbling_alignment_min_axis",
+    "final_speed_m_s", "final_horizontal_speed_m_s", "final_angular_speed_rad_s", "final_drift_m",
+    "tumbling", "final_x_m", "final_y_m", "final_z_m", "initial_state", "final_state", "stations",
+    "history_sha256",
+)  # fmt: skip
+#: Of those, the JSON objects (``{key: list of floats}``)
+MEMBER_JSON_COLUMNS = ("initial_state", "final_state", "stations")
+
+
+def member_columns(
+    ensemble_id: int, results: MemberResults, history_shas: list[str | None]
+) -> dict[str, list]:
+    """The ``trajectory_members`` values of a ``MemberResults``, column by column (every column of
+    ``MEMBER_COLUMNS`` that is not the ensemble's own: ``case`` is its label), as plain Python
+    values with non-finite numbers None: what ``to_jsonable`` made of each row before, built a
+    column at a time (numpy's ``tolist``) instead of a value at a time."""
     c = results.columns
     n = len(results)
-    align = np.asarray(c["tumbling_alignment"], dtype=float).reshape(n, 3)
-    out = []
-    for i in range(len(results)):
-        fp = np.asarray(c["final_position_m"][i], dtype=float)
-        out.append(
-            to_jsonable(
-                {
-                    "ensemble_id": ensemble_id,
-                    "member_index": int(c["member_index"][i]),
-                    "scale": c["scale"][i],
-                    "initial_speed_m_s": c["initial_speed_m_s"][i],
-                    "initial_angular_speed_rad_s": c["initial_angular_speed_rad_s"][i],
-                    "stop_reason": str(c["stop_reason"][i]),
-                    "time_s": c["time_s"][i],
-                    "distance_m": c["distance_m"][i],
-                    "steps": int(c["steps"][i]),
-                    "mach_clamped_evaluations": int(c["mach_clamped_evaluations"][i]),
-                    "tumbling_alignment_max_axis": align[i, 0],
-                    "tumbling_alignment_mid_axis": align[i, 1],
-                    "tumbling_alignment_min_axis": align[i, 2],
-                    "final_speed_m_s": c["final_speed_m_s"][i],
-                    "final_horizontal_speed_m_s": c["final_horizontal_speed_m_s"][i],
-                    "final_angular_speed_rad_s": c["final_angular_speed_rad_s"][i],
-                    "final_drift_m": c["final_drift_m"][i],
-                    "tumbling": str(c["tumbling"][i] or ""),
-                    "final_x_m": fp[0],
-                    "final_y_m": fp[1],
-                    "final_z_m": fp[2],
-                    "initial_state": {
-                        "position_m": c["initial_position_m"][i].tolist(),
-                        "velocity_m_s": c["initial_velocity_m_s"][i].tolist(),
-                        "quaternion": c["initial_quaternion"][i].tolist(),
-                        "omega_body_rad_s": c["initial_omega_body_rad_s"][i].tolist(),
-                    },
-                    "final_state": {
-                        "velocity_m_s": c["final_velocity_m_s"][i].tolist(),
-                        "quaternion": c["final_quaternion"][i].tolist(),
-                        "omega_body_rad_s": c["final_omega_body_rad_s"][i].tolist(),
-                    },
-                    "stations": {
-                        "drift_m": c["station_drift_m"][i].tolist(),
-                        "speed_m_s": c["station_speed_m_s"][i].tolist(),
-                        "angular_speed_rad_s": c["station_angular_speed_rad_s"][i].tolist(),
-                        "time_s": c["station_time_s"][i].tolist(),
-                    },
-                    "history_sha256": history_shas[i],
-                }
-            )
-        )
+
+    def floats(name: str, shape: tuple = ()) -> list:
+        return _finite_or_none(np.asarray(c[name], dtype=float).reshape((n, *shape)))
+
+    def objects(keys: tuple[str, ...], names: tuple[str, ...]) -> list[dict]:
+        cols = [floats(name, (-1,)) for name in names]
+        return [dict(zip(keys, vals, strict=True)) for vals in zip(*cols, strict=True)]
+
+    align = floats("tumbling_alignment", (3,))
+    final = floats("final_position_m", (3,))
+    out = {
+        "ensemble_id": [int(ensemble_id)] * n,
+        "member_index": np.asarray(c["member_index"], dtype=np.int64).tolist(),
+        "scale": floats("scale"),
+        "initial_speed_m_s": floats("initial_speed_m_s"),
+        "initial_angular_speed_rad_s": floats("initial_angular_speed_rad_s"),
+        "stop_reason": [str(x) for x in c["stop_reason"]],
+        "time_s": floats("time_s"),
+        "distance_m": floats("distance_m"),
+        "steps": np.asarray(c["steps"], dtype=np.int64).tolist(),
+        "mach_clamped_evaluations": np.asarray(c["mach_clamped_evaluations"], dtype=np.int64).tolist(),
+        "tumbling_alignment_max_axis": [a[0] for a in align],
+        "tumbling_alignment_mid_axis": [a[1] for a in align],
+        "tumbling_alignment_min_axis": [a[2] for a in align],
+        "final_speed_m_s": floats("final_speed_m_s"),
+        "final_horizontal_speed_m_s": floats("final_horizontal_speed_m_s"),
+        "final_angular_speed_rad_s": floats("final_angular_speed_rad_s"),
+        "final_drift_m": floats("final_drift_m"),
+        "tumbling": [str(x or "") for x in c["tumbling"]],
+        "final_x_m": [p[0] for p in final],
+        "final_y_m": [p[1] for p in final],
+        "final_z_m": [p[2] for p in final],
+        "initial_state": objects(
+            ("position_m", "velocity_m_s", "quaternion", "omega_body_rad_s"),
+            ("initial_position_m", "initial_velocity_m_s", "initial_quaternion", "initial_omega_body_rad_s"),
+        ),
+        "final_state": objects(
+            ("velocity_m_s", "quaternion", "omega_body_rad_s"),
+            ("final_velocity_m_s", "final_quaternion", "final_omega_body_rad_s"),
+        ),
+        "stations": objects(
+            ("drift_m", "speed_m_s", "angular_speed_rad_s", "time_s"),
+            ("station_drift_m", "station_speed_m_s", "station_angular_speed_rad_s", "station_time_s"),
+        ),
+        "history_sha256": list(history_shas),
+    }
+    assert tuple(out) == MEMBER_WRITE_COLUMNS
     return out
+
+
+def _member_rows(ensemble_id: int, results: MemberResults, history_shas: list[str | None]) -> list[dict]:
+    """The ``trajectory_members`` rows of a ``MemberResults``, one dict per member."""
+    cols = member_columns(ensemble_id, results, history_shas)
+    return [dict(zip(MEMBER_WRITE_COLUMNS, vals, strict=True)) for vals in zip(*cols.values(), strict=True)]
+
+
+#: The session-local staging table of :func:`write_members` on PostgreSQL (emptied at commit)
+_STAGE = "member_stage"
+
+
+def write_members(
+    session: Session, ensemble_id: int, results: MemberResults, history_shas: list[str | None]
+) -> int:
+    """Insert a batch's members, skipping any ``(ensemble_id, member_index)`` already stored;
+    returns the number of rows inserted.
+
+    PostgreSQL: COPY into a temporary staging table of this connection, then one ``INSERT ...
+    SELECT ... ON CONFLICT DO NOTHING`` (the server moves the rows; docs/benchmarks.md, issue
+    23, has the rows/s against the executemany INSERT it replaces). The JSON columns are written
+    as the text ``json.dumps`` makes of them, which is what SQLAlchemy's JSON type sent before,
+    so a stored member is the same text either way. SQLite (the embedded default): the
+    executemany ``INSERT ... ON CONFLICT DO NOTHING`` of :data:`INSERT_ROWS` rows a statement.
+    """
+    import json
+
+    from sqlalchemy import text
+
+    from services.catalog.db import insert_or_skip
+
+    cols = member_columns(ensemble_id, results, history_shas)
+    if session.get_bind().dialect.name != "postgresql":
+        rows = [dict(zip(MEMBER_WRITE_COLUMNS, v, strict=True)) for v in zip(*cols.values(), strict=True)]
+        stmt = insert_or_skip(session, TrajectoryMember, index_elements=["ensemble_id", "member_index"])
+        stmt = stmt.returning(TrajectoryMember.member_index)
+        return sum(
+            len(session.execute(stmt, rows[k : k + INSERT_ROWS]).all())
+            for k in range(0, len(rows), INSERT_ROWS)
+        )
+    for name in MEMBER_JSON_COLUMNS:
+        cols[name] = [json.dumps(v) for v in cols[name]]
+    names = ", ".join(MEMBER_WRITE_COLUMNS)
+    session.execute(
+        text(
+            f"CREATE TEMPORARY TABLE IF NOT EXISTS {_STAGE} ON COMMIT DELETE ROWS AS "
+            f"SELECT {names} FROM trajectory_members WITH NO DATA"
+        )
+    )
+    raw = session.connection().connection.driver_connection
+    with raw.cursor() as cur:  # type: ignore[union-attr]
+        with cur.copy(f"COPY {_STAGE} ({names}) FROM STDIN") as copy:
+            for row in zip(*cols.values(), strict=True):
+                copy.write_row(row)
+    result = session.execute(
+        text(
+            f"INSERT INTO trajectory_members ({names}) SELECT {names} FROM {_STAGE} "
+            "ON CONFLICT (ensemble_id, member_index) DO NOTHING"
+        )
+    )
+    return int(result.rowcount)  # type: ignore[attr-defined]

@@ -1,14 +1,17 @@
 """Summary statistics and science warnings of an ensemble, and the catalogue's one-row-per-
 fragment summary.
 
-A batch refreshes the summary (:func:`refresh_summary`) in the transaction that holds the
-ensemble row's lock, so concurrent batches serialise their summaries and none is lost.
+The batch that lands an ensemble's first or last members refreshes the summary
+(:func:`refresh_summary`) in the transaction that holds the ensemble row's lock; while batches
+land, one batch at a time claims a refresh and computes it after its commit, outside any lock
+(:func:`services.catalog.ensembles.handlers.refresh_running_summary`): at 10^5 members a
+refresh reads every stored member for about a second, which must not hold up the other
+batches' commits.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -173,9 +176,36 @@ _SUMMARY_SELECT = (
     TrajectoryMember.tumbling_alignment_max_axis,
     TrajectoryMember.tumbling_alignment_mid_axis,
     TrajectoryMember.tumbling_alignment_min_axis,
-    TrajectoryMember.stations,
+    # the drift per station as JSON text (one decode for all rows below, not one per row: the
+    # per-row decode of the whole ``stations`` object was 3.6 of 5.8 s at 10^5 members)
+    TrajectoryMember.stations["drift_m"].as_string(),
     TrajectoryMember.mach_clamped_evaluations,
 )
+
+
+def _drift_rows(texts: list[str | None], k: int) -> np.ndarray:
+    """``(n, k)`` drifts from each row's ``stations.drift_m`` JSON text (None: not stored, NaN),
+    decoded in one ``json.loads`` of them all; null (a station not reached) is NaN."""
+    import json
+
+    missing = "[" + ", ".join(["null"] * k) + "]"
+    values = json.loads("[" + ",".join(missing if t is None else t for t in texts) + "]")
+    if k == 0:
+        return np.zeros((len(texts), 0))
+    return np.array(values, dtype=float).reshape(len(texts), k)
+
+
+def _fetch_plain(session: Session, query) -> list[tuple]:
+    """The rows of a Core ``select`` of plain columns as tuples. On PostgreSQL straight from the
+    driver's cursor: SQLAlchemy's row objects cost ~1 s of the ~3 s a summary of 10^5 members
+    took (the selected types need no result processing there: floats, integers, text)."""
+    if session.get_bind().dialect.name != "postgresql":
+        return [tuple(r) for r in session.execute(query).all()]
+    compiled = query.compile(dialect=session.get_bind().dialect)
+    raw = session.connection().connection.driver_connection
+    with raw.cursor() as cur:  # type: ignore[union-attr]
+        cur.execute(str(compiled), compiled.params)
+        return cur.fetchall()
 
 
 def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | None:
@@ -184,48 +214,50 @@ def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | Non
 
     from fragmodel.ensemble.results import MemberResults
 
-    rows = session.execute(
+    query = (
         select(*_SUMMARY_SELECT)
         .where(TrajectoryMember.ensemble_id == ensemble.id)
         .order_by(TrajectoryMember.member_index)
-    ).all()
-    if not rows:
+    )
+    cols = list(zip(*_fetch_plain(session, query), strict=True))
+    if not cols:
         return None
-    n, stations = len(rows), stations_of(ensemble)
+    n, stations = len(cols[0]), stations_of(ensemble)
 
     def floats(j: int) -> np.ndarray:
-        return np.array([math.nan if r[j] is None else r[j] for r in rows], dtype=float)
+        return np.array(cols[j], dtype=float)  # None (SQL NULL) becomes NaN
 
     columns = {
-        "member_index": np.array([r[0] for r in rows], dtype=np.int64),
+        "member_index": np.array(cols[0], dtype=np.int64),
         "distance_m": floats(1),
         "time_s": floats(2),
         "final_speed_m_s": floats(3),
         "final_angular_speed_rad_s": floats(4),
         "final_drift_m": floats(5),
-        "stop_reason": np.array([r[6] for r in rows], dtype=object),
-        "tumbling": np.array([r[7] or "" for r in rows], dtype=object),
+        "stop_reason": np.array(cols[6], dtype=object),
+        "tumbling": np.array([x or "" for x in cols[7]], dtype=object),
         "tumbling_alignment": np.stack([floats(8), floats(9), floats(10)], axis=1),
-        "station_drift_m": np.array(
-            [(r[11] or {}).get("drift_m", [math.nan] * len(stations)) for r in rows], dtype=float
-        ).reshape(n, len(stations)),
-        "mach_clamped_evaluations": np.array([r[12] or 0 for r in rows], dtype=np.int64),
+        "station_drift_m": _drift_rows(list(cols[11]), len(stations)),
+        "mach_clamped_evaluations": np.array([x or 0 for x in cols[12]], dtype=np.int64),
     }
+    assert all(len(c) == n for c in columns.values())
     return MemberResults(columns, np.array(stations, dtype=float))
 
 
-def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
-    """Recompute the stored summary from every stored member: exactly the block of
-    :func:`fragmodel.ensemble.summary.summarize` (the study's summary, one set of keys), plus the
-    catalogue's own ``refreshed_at``, ``warnings`` (:func:`warnings_of`) and, when no member has
-    a tumbling class, ``tumbling.reason``; then the ensemble's query columns from it."""
+def compute_summary(*, session: Session, ensemble: Ensemble) -> dict | None:
+    """The ensemble's summary from every stored member (None when there is none yet): exactly the
+    block of :func:`fragmodel.ensemble.summary.summarize` (the study's summary, one set of keys),
+    plus the catalogue's own ``refreshed_at``, ``warnings`` (:func:`warnings_of`) and, when no
+    member has a tumbling class, ``tumbling.reason``; and, under the private key
+    ``_omega_rad_s``, the rad/s quantiles of the two angular-speed query columns (removed by
+    :func:`apply_summary`). Reads only: no row is locked or written."""
 
     from fragmodel.ensemble.stats import quantile_block
     from fragmodel.ensemble.summary import SummaryOptions, summarize
 
     members = _stored_members(session, ensemble)
     if members is None:
-        return
+        return None
     summary = summarize(members, stations_m=members.stations_m, options=SummaryOptions())
     summary["refreshed_at"] = utcnow().isoformat()
     if summary["tumbling"] and not summary["tumbling"]["classified"]:
@@ -242,19 +274,35 @@ def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
         members, spec=ensemble.spec, table_mach=table_mach, table_warnings=table_warn
     )
     summary = to_jsonable(summary, nonfinite="null")
+    # The summary gives the angular speed in deg/s (the report's unit); the two query columns
+    # (and EnsemblePublic's fields of the same names) stay in rad/s, as quantiles of the stored
+    # rad/s values, bit for bit what they were (radians() of the deg/s quantile may differ in the
+    # last bit).
+    omega = quantile_block(members["final_angular_speed_rad_s"])
+    summary["_omega_rad_s"] = to_jsonable([omega["median"], omega["p95"]])
+    return summary
+
+
+def apply_summary(ensemble: Ensemble, summary: dict) -> None:
+    """Store a summary of :func:`compute_summary` on the ensemble row and its query columns."""
+    summary = dict(summary)
+    omega = summary.pop("_omega_rad_s")
     ensemble.summary = summary
     ensemble.warnings = summary["warnings"]
     ensemble.distance_p05_m = summary["distance_m"]["p05"]
     ensemble.distance_p50_m = summary["distance_m"]["median"]
     ensemble.distance_p95_m = summary["distance_m"]["p95"]
     ensemble.distance_max_m = summary["distance_m"]["max"]
-    # The summary gives the angular speed in deg/s (the report's unit); these two query columns
-    # (and EnsemblePublic's fields of the same names) stay in rad/s, as quantiles of the stored
-    # rad/s values, bit for bit what they were (radians() of the deg/s quantile may differ in the
-    # last bit).
-    omega = quantile_block(members["final_angular_speed_rad_s"])
-    ensemble.final_angular_speed_p50_rad_s = to_jsonable(omega["median"])
-    ensemble.final_angular_speed_p95_rad_s = to_jsonable(omega["p95"])
+    ensemble.final_angular_speed_p50_rad_s = omega[0]
+    ensemble.final_angular_speed_p95_rad_s = omega[1]
+
+
+def refresh_summary(*, session: Session, ensemble: Ensemble) -> None:
+    """Recompute the stored summary from every stored member (:func:`compute_summary`) and store
+    it (:func:`apply_summary`), in the caller's transaction."""
+    summary = compute_summary(session=session, ensemble=ensemble)
+    if summary is not None:
+        apply_summary(ensemble, summary)
 
 
 #: Finished ensembles whose summary is missing get it back this many at a time per reaper sweep.

@@ -166,6 +166,38 @@ def enqueue(
     return session.execute(select(Job.id).where(Job.input_hash == input_hash)).scalar_one(), False
 
 
+def enqueue_many(
+    *,
+    session: Session,
+    kind: str,
+    jobs: list[tuple[str, dict]],
+    aero_database_id: int | None = None,
+    ensemble_id: int | None = None,
+) -> list[int]:
+    """:func:`enqueue` of many jobs ``(input_hash, payload)`` in one executemany statement (an
+    ensemble's planned batches: ~150 jobs in one round trip instead of two each); returns the ids
+    of the jobs created (those whose hash existed are skipped)."""
+    queue_for(kind)
+    if not jobs:
+        return []
+    now = _db_now(session)
+    rows = [
+        {
+            "kind": kind,
+            "input_hash": h,
+            "payload": payload,
+            "status": "queued",
+            "attempts": 0,
+            "aero_database_id": aero_database_id,
+            "ensemble_id": ensemble_id,
+            "submitted_at": now,
+        }
+        for h, payload in jobs
+    ]
+    stmt = insert_or_skip(session, Job, index_elements=["input_hash"]).returning(Job.id)
+    return [int(r[0]) for r in session.execute(stmt, rows).all()]
+
+
 def claim(
     *, session: Session, job_id: int, lease_s: float, max_attempts: int, owner: str | None = None
 ) -> int | None:
