@@ -262,20 +262,21 @@ def _phases(workers, ensemble_id: int, wall_s: float) -> None:
 
     pat = re.compile(
         rf"batch of ensemble {ensemble_id} members \d+-\d+: fly ([\d.]+) s, write and commit "
-        r"([\d.]+) s \((\d+) inserted\), summary after ([\d.]+) s"
+        r"([\d.]+) s \((\d+) inserted in ([\d.]+) s\), summary after ([\d.]+) s"
     )
-    fly = write = summ = 0.0
+    fly = write = summ = members = 0.0
     n = 0
     for w in workers:
         for m in pat.finditer(w.log()):
             fly += float(m[1])
             write += float(m[2])
-            summ += float(m[4])
+            members += float(m[4])
+            summ += float(m[5])
             n += 1
     avail = wall_s * len(workers)
     print(
         f"          worker time {avail:.1f} s: fly {fly:.1f} ({100 * fly / avail:.1f} %), write+commit "
-        f"{write:.1f} ({100 * write / avail:.1f} %), summary after {summ:.1f} "
+        f"{write:.1f} ({100 * write / avail:.1f} %; the member rows {members:.1f}), summary after {summ:.1f} "
         f"({100 * summ / avail:.1f} %), the rest {avail - fly - write - summ:.1f} s "
         f"({100 * (avail - fly - write - summ) / avail:.1f} %: claim, reads, broker, idle) over {n} batches",
         flush=True,

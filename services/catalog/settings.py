@@ -60,7 +60,7 @@ class Settings(BaseSettings):
     ensemble_batch_size : members per ensemble job; unset (the default), each ensemble's jobs are
         sized from the measured cost of its first (probe) job to ``ensemble_job_target_s``
     ensemble_job_target_s : seconds of computation per ensemble job when sized from cost
-        (default 1.5: ~1 % of it is the job's fixed cost, and progress shows every few seconds)
+        (default 2: the job's fixed cost is ~1 % of it, and progress shows every few seconds)
     ensemble_job_max_members : largest ensemble job when sized from cost
     aero_chunk_directions : flow directions per aero-table job (one Mach number per job)
     max_table_points : largest computed table, in grid directions x Mach numbers (a 1-degree grid
@@ -98,7 +98,7 @@ class Settings(BaseSettings):
     max_json_bytes: int = Field(default=1024 * 1024, gt=0)
     max_ensemble_members: int = Field(default=100_000, ge=1)
     ensemble_batch_size: int | None = Field(default=None, ge=1)
-    ensemble_job_target_s: float = Field(default=1.5, gt=0)
+    ensemble_job_target_s: float = Field(default=2.0, gt=0)
     ensemble_job_max_members: int = Field(default=20_000, ge=1)
     aero_chunk_directions: int = Field(default=2048, ge=1)
     max_table_points: int = Field(default=2_000_000, ge=1)

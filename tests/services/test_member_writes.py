@@ -194,6 +194,41 @@ def test_copy_writes_the_same_text_and_skips_stored_members(iso):
             ]
 
 
+def test_a_concurrent_attempt_on_the_same_members_stores_each_once(iso):
+    """Two attempts of one batch (an expired lease re-claimed while the first owner still runs):
+    both see nothing stored and COPY straight into the table; the second blocks on the first's
+    unique keys, fails with a unique violation when the first commits, and falls back to the
+    staged ON CONFLICT path inside its savepoint: it inserts 0 and its transaction stays usable."""
+    import threading
+
+    from services.catalog.db import session_factory
+
+    eid, _, spec = _ensemble(iso, n=50, seed=6)
+    res = _flown(spec, range(50))
+    sessions = session_factory(iso.database_url_value)
+    first = sessions()
+    first.begin()
+    assert write_members(first, eid, res, [None] * 50) == 50  # not committed yet
+    got = {}
+
+    def second():
+        with sessions.begin() as s:
+            got["n"] = write_members(s, eid, res, [None] * 50)
+            got["usable"] = s.scalar(text("SELECT 1"))
+
+    t = threading.Thread(target=second)
+    t.start()
+    t.join(1.0)
+    assert t.is_alive(), "the second attempt waits on the first's uncommitted keys"
+    first.commit()
+    first.close()
+    t.join(30)
+    assert got == {"n": 0, "usable": 1}
+    with session_scope(iso.database_url_value) as s:
+        n = s.scalar(text("SELECT count(*) FROM trajectory_members WHERE ensemble_id = :e"), {"e": eid})
+    assert n == 50
+
+
 def test_copy_on_sqlite_path_stores_the_same_rows(tmp_path):
     """The embedded default keeps the executemany INSERT; the same rows come back."""
     from services.catalog.db import get_engine

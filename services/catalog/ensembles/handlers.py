@@ -70,8 +70,9 @@ _WARM = False
 #: seconds of one refresh of a running ensemble's summary, last measured in this process
 _REFRESH_COST_S: dict[int, float] = {}
 #: a running ensemble's summary is refreshed at most once per this many times its last cost
-#: (and at most every SUMMARY_REFRESH_S): the refreshes cost the fleet at most ~5 % of a worker
-REFRESH_COST_FACTOR = 20.0
+#: (and at most every SUMMARY_REFRESH_S): the refreshes cost the fleet at most ~2.5 % of a worker
+#: (at 10^5 members a refresh takes ~1 s: one every ~40 s)
+REFRESH_COST_FACTOR = 40.0
 
 
 def _plan_rest(ctx: JobContext, session: Session, ensemble: Ensemble, results, wall_s: float) -> list[int]:
@@ -134,6 +135,7 @@ def run_batch(ctx: JobContext) -> list[int]:
         # insert ran under FOR UPDATE: one ensemble landed at most ~1,700 members/s however many
         # workers flew it (docs/benchmarks.md, the fleet).
         inserted = write_members(session, ctx.ensemble, results, shas)
+        t_members = time.perf_counter()
         ensemble = session.scalar(
             select(Ensemble).where(Ensemble.id == ctx.ensemble).with_for_update(key_share=True)
         )
@@ -162,14 +164,15 @@ def run_batch(ctx: JobContext) -> list[int]:
     if refresh_after:
         refresh_running_summary(ctx.sessions, ctx.ensemble)
     log.info(
-        "batch of ensemble %s members %s-%s: fly %.3f s, write and commit %.3f s (%d inserted), "
-        "summary after %.3f s",
+        "batch of ensemble %s members %s-%s: fly %.3f s, write and commit %.3f s (%d inserted "
+        "in %.3f s), summary after %.3f s",
         ctx.ensemble,
         p["start"],
         p["stop"],
         wall,
         t_done - t_write,
         inserted,
+        t_members - t_write,
         time.perf_counter() - t_done,
     )
     return follow_ups

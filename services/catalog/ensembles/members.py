@@ -292,9 +292,11 @@ def write_members(
     """Insert a batch's members, skipping any ``(ensemble_id, member_index)`` already stored;
     returns the number of rows inserted.
 
-    PostgreSQL: COPY into a temporary staging table of this connection, then one ``INSERT ...
-    SELECT ... ON CONFLICT DO NOTHING`` (the server moves the rows; docs/benchmarks.md, issue
-    23, has the rows/s against the executemany INSERT it replaces). The JSON columns are written
+    PostgreSQL: COPY straight into the table when none of the batch's index range is stored (in
+    a savepoint); otherwise, or when a concurrent attempt stored some meanwhile, COPY into a
+    temporary staging table of this connection, then one ``INSERT ... SELECT ... ON CONFLICT DO
+    NOTHING`` (docs/benchmarks.md, issue 23, has the rows/s against the executemany INSERT they
+    replace). The JSON columns are written
     as the text ``json.dumps`` makes of them, which is what SQLAlchemy's JSON type sent before,
     so a stored member is the same text either way. SQLite (the embedded default): the
     executemany ``INSERT ... ON CONFLICT DO NOTHING`` of :data:`INSERT_ROWS` rows a statement.
@@ -317,17 +319,50 @@ def write_members(
     for name in MEMBER_JSON_COLUMNS:
         cols[name] = [json.dumps(v) for v in cols[name]]
     names = ", ".join(MEMBER_WRITE_COLUMNS)
+    raw = session.connection().connection.driver_connection
+    rows = list(zip(*cols.values(), strict=True))
+
+    def copy_into(table: str) -> None:
+        with raw.cursor() as cur:  # type: ignore[union-attr]
+            with cur.copy(f"COPY {table} ({names}) FROM STDIN") as copy:
+                for row in rows:
+                    copy.write_row(row)
+
+    index = cols["member_index"]
+    stored = (
+        session.scalar(
+            select(func.count())
+            .select_from(TrajectoryMember)
+            .where(
+                TrajectoryMember.ensemble_id == ensemble_id,
+                TrajectoryMember.member_index.between(min(index), max(index)),
+            )
+        )
+        if rows
+        else 0
+    )
+    if not stored:
+        # The usual case, nothing of this range stored: straight into the table (the server
+        # handles each row once, not twice through the staging table: on two cores the database
+        # server's CPU is taken from the workers' flights)
+        import psycopg
+
+        with raw.cursor() as cur:  # type: ignore[union-attr]
+            cur.execute("SAVEPOINT member_copy")
+            try:
+                copy_into("trajectory_members")
+                cur.execute("RELEASE SAVEPOINT member_copy")
+                return len(rows)
+            except psycopg.errors.UniqueViolation:
+                # a concurrent attempt stored some of them meanwhile: the staged path skips those
+                cur.execute("ROLLBACK TO SAVEPOINT member_copy")
     session.execute(
         text(
             f"CREATE TEMPORARY TABLE IF NOT EXISTS {_STAGE} ON COMMIT DELETE ROWS AS "
             f"SELECT {names} FROM trajectory_members WITH NO DATA"
         )
     )
-    raw = session.connection().connection.driver_connection
-    with raw.cursor() as cur:  # type: ignore[union-attr]
-        with cur.copy(f"COPY {_STAGE} ({names}) FROM STDIN") as copy:
-            for row in zip(*cols.values(), strict=True):
-                copy.write_row(row)
+    copy_into(_STAGE)
     result = session.execute(
         text(
             f"INSERT INTO trajectory_members ({names}) SELECT {names} FROM {_STAGE} "
