@@ -256,6 +256,59 @@ def _default_job_settings() -> dict:
     return out
 
 
+def _cpu_by_process() -> dict[int, tuple[str, float]]:
+    """CPU seconds (user + system) of every live process, by pid, with its command name."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                raw = f.read()
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        fields = raw[raw.rindex(")") + 2 :].split()
+        out[int(d)] = (
+            cmd or raw[raw.index("(") + 1 : raw.rindex(")")],
+            (int(fields[11]) + int(fields[12])) / tick,
+        )
+    return out
+
+
+def _cpu_groups(before: dict, after: dict, workers) -> dict[str, float]:
+    """CPU seconds spent between two :func:`_cpu_by_process` readings, grouped: the worker
+    processes (main and pool children), PostgreSQL, Redis, this process, the rest."""
+    mains = {w.proc.pid for w in workers}
+    groups: dict[str, float] = {}
+    for pid, (cmd, t) in after.items():
+        dt = t - before.get(pid, (cmd, 0.0))[1]
+        if dt <= 0:
+            continue
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                raw = f.read()
+            ppid = int(raw[raw.rindex(")") + 2 :].split()[1])
+        except OSError:
+            ppid = -1
+        if pid in mains:
+            g = "worker main processes"
+        elif ppid in mains:
+            g = "worker pool children (the flights)"
+        elif "postgres" in cmd:
+            g = "postgresql"
+        elif "redis" in cmd:
+            g = "redis"
+        elif pid == os.getpid():
+            g = "this bench (API + polling)"
+        else:
+            g = "other"
+        groups[g] = groups.get(g, 0.0) + dt
+    return groups
+
+
 def _phases(workers, ensemble_id: int, wall_s: float) -> None:
     """Where the last catalogue run's worker time went, from the workers' batch log lines."""
     import re
@@ -323,10 +376,12 @@ def rate(args) -> int:
             bare, cat = [], []
             for _ in range(args.repeats):
                 seed += 1
+                cpu0 = _cpu_by_process()
                 e = _ensemble(client, fid, aid, n, seed)
                 t0 = time.perf_counter()
                 _wait_done(fleet.direct_url, e["id"], timeout_s=3600)
                 cat.append(time.perf_counter() - t0)
+                groups = _cpu_groups(cpu0, _cpu_by_process(), workers)
                 with session_scope(fleet.direct_url) as s:
                     spec = _science(session=s, blobs=blobs, ensemble=s.get(Ensemble, e["id"]))
                 t0 = time.perf_counter()
@@ -359,6 +414,11 @@ def rate(args) -> int:
                     flush=True,
                 )
             _phases(workers, row.id, cat[-1])
+            print(
+                f"          CPU s during the last catalogue run ({cat[-1] * os.cpu_count():.1f} available): "
+                + ", ".join(f"{k} {v:.1f}" for k, v in sorted(groups.items(), key=lambda kv: -kv[1])),
+                flush=True,
+            )
         for w in workers:
             w.stop()
         print(f"\nload average at end: {os.getloadavg()}")
