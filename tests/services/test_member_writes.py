@@ -319,3 +319,40 @@ def test_summary_from_the_driver_equals_the_orm_rows(iso):
     want = to_jsonable(summarize(res, stations_m=res.stations_m, options=SummaryOptions()), nonfinite="null")
     for key in ("n", "stop_reasons", "lateral_drift", "histogram", "distance_m", "time_s", "final_drift_m"):
         assert got[key] == want[key], key
+
+
+def test_an_extension_is_planned_from_its_own_probe_and_equals_a_fresh_ensemble(iso):
+    """extend(n -> n + k) on the default plan: a probe at n, a second job beside it, the rest
+    planned; members 0..n+k-1 exactly once, each what the library flies for its index."""
+    n, k = 300, 900
+    eid, ids, spec = _ensemble(iso, n=n, seed=7)
+
+    def run_all(job_ids):
+        pending = list(job_ids)
+        while pending:
+            out = execute_job(pending.pop(0), iso)
+            assert out.status == "done"
+            pending += out.follow_ups
+
+    run_all(ids)
+    with session_scope(iso.database_url_value) as s:
+        new = creation.extend_ensemble(
+            session=s, ensemble=s.get(Ensemble, eid), additional=k, max_members=5000, batch_size=None
+        )
+        first = [s.get(Job, i).payload for i in new]
+    assert first == [
+        {"start": n, "stop": n + 64, "plan_from": n + 128, "plan_until": n + k},
+        {"start": n + 64, "stop": n + 128},
+    ]
+    run_all(new)
+    with session_scope(iso.database_url_value) as s:
+        e = s.get(Ensemble, eid)
+        assert (e.status, e.n_done, e.summary["n"]) == ("done", n + k, n + k)
+        stored = s.execute(
+            select(TrajectoryMember.member_index, TrajectoryMember.final_x_m)
+            .where(TrajectoryMember.ensemble_id == eid)
+            .order_by(TrajectoryMember.member_index)
+        ).all()
+    assert [r[0] for r in stored] == list(range(n + k))
+    fresh = _flown(spec, range(n + k))
+    assert [r[1] for r in stored] == [float(x) for x in fresh.columns["final_position_m"][:, 0]]

@@ -89,6 +89,66 @@ def test_kill_9_of_a_worker_group_mid_batch_loses_and_duplicates_nothing(fleet):
     assert {j.status for j in rows.values()} == {"done"}
 
 
+def test_kill_9_while_the_probe_plans_then_mid_plan_loses_and_duplicates_nothing(pg_server, tmp_path):
+    """Issue 23's default plan (jobs sized from the probe's cost) under two kill -9: the worker
+    dies while the probe job runs (no plan exists yet: it is in the probe's result transaction),
+    the replacement re-runs the probe and plans once; then it dies inside a planned job. Every
+    member lands exactly once, as the library flies it."""
+    from sqlalchemy import select
+
+    from services.catalog.db import session_scope
+    from services.catalog.jobs.models import Job
+    from tests.worker.conftest import Fleet
+
+    fleet = Fleet(pg_server, tmp_path, ensemble_batch_size=None)
+    try:
+        client = fleet.start_api()
+        first = fleet.worker(queues="trajectories").wait_ready()
+        fid = make_fragment(client)
+        n = 600
+        r = client.post("/ensembles", json=ensemble_body(fid, n=n, seed=13, dt_s=1e-6))
+        assert r.status_code == 202, r.text
+        eid = r.json()["id"]
+
+        def payloads():
+            with session_scope(fleet.direct_url) as s:
+                return [
+                    (j.id, j.status, j.attempts, j.payload)
+                    for j in s.scalars(select(Job).where(Job.ensemble_id == eid).order_by(Job.id))
+                ]
+
+        wait_until(
+            lambda: any(st == "running" and "plan_until" in p for _, st, _, p in payloads()),
+            60,
+            "the probe job to be claimed",
+        )
+        first.kill_group()
+        assert len(payloads()) == 2, "no plan before the probe's transaction commits"
+        second = fleet.worker(queues="trajectories").wait_ready()
+        wait_until(
+            lambda: any(st == "running" for _, st, _, p in payloads()[2:]), 120, "a planned job to run"
+        )
+        second.kill_group()
+        fleet.worker(queues="trajectories").wait_ready()
+        done = wait_for(client, r.json()["url"], timeout_s=240)
+        assert done["status"] == "done" and done["n_done"] == n, done
+        assert member_indices(fleet.direct_url, eid) == list(range(n)), "exactly the right members, each once"
+        jobs = payloads()
+        ranges = sorted((p["start"], p["stop"]) for _, _, _, p in jobs)
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:], strict=False)), "one plan: a partition"
+        assert {st for _, st, _, _ in jobs} == {"done"}
+        probe = next(a for _, _, a, p in jobs if "plan_until" in p)
+        assert probe == 2, "the killed probe ran once more"
+        assert max(a for _, _, a, _ in jobs) == 2
+        got = member_results(fleet.direct_url, eid)
+        ref = _library_members(client, eid, n)
+        for key in ("distance_m", "time_s", "final_speed_m_s", "steps"):
+            assert np.array_equal(got[key], ref[key]), key
+    finally:
+        fleet.close()
+
+
 def test_redis_killed_and_restarted_on_its_files_loses_no_queued_work(fleet):
     client = fleet.start_api()
     fid = make_fragment(client)
