@@ -74,14 +74,21 @@ def queue_for(kind: str) -> str:
 
 
 def _proc_start_ticks(pid: int) -> str | None:
-    """Start time of process ``pid`` in clock ticks since boot (``/proc/PID/stat`` field 22)."""
+    """Start time of process ``pid`` in clock ticks since boot (``/proc/PID/stat`` field 22);
+    None when there is no such process, or it has exited and only its exit status waits to be
+    collected (a zombie: a killed server's pool children stay zombies until init reaps them,
+    seen for several seconds here, and their jobs waited a whole reaper interval and the
+    queue behind them: 15-18 s to resume instead of ~2, bench/bench_restart.py)."""
     try:
         with open(f"/proc/{pid}/stat", "rb") as f:
             stat = f.read().decode(errors="replace")
     except OSError:
         return None
     # the command name (field 2) is in parentheses and may contain spaces
-    return stat.rsplit(")", 1)[1].split()[19]
+    fields = stat.rsplit(")", 1)[1].split()
+    if fields[0] in ("Z", "X", "x"):  # field 3, the state: zombie or dead
+        return None
+    return fields[19]
 
 
 _owner_cache: tuple[int, str] | None = None
