@@ -203,11 +203,12 @@ def main() -> int:
             w.stop()
 
         # ---------------------------------------------------------------- C: insert rate
-        print("\nC. member insert rate (the batch's executemany INSERT ... ON CONFLICT DO NOTHING RETURNING)")
+        print("\nC. member insert rate, one connection: the executemany INSERT ... ON CONFLICT DO NOTHING of")
+        print("   issue 10 against write_members (COPY, issue 23), alternating, 20,000 rows a run")
         from sqlalchemy.dialects.postgresql import insert as pg_insert
 
-        from services.catalog.ensembles.handlers import INSERT_ROWS
-        from services.catalog.ensembles.members import _member_rows
+        from fragmodel.ensemble.results import MemberResults
+        from services.catalog.ensembles.members import INSERT_ROWS, _member_rows, write_members
         from services.catalog.ensembles.models import TrajectoryMember
 
         res = run_members(spec, indices=np.arange(200), workers=1, progress=False)
@@ -217,20 +218,30 @@ def main() -> int:
             .on_conflict_do_nothing(index_elements=["ensemble_id", "member_index"])
             .returning(TrajectoryMember.member_index)
         )
-        rates = []
+        rates: dict[str, list[float]] = {"executemany": [], "write_members (COPY)": []}
         base = 10_000_000
-        for r in range(args.repeats):
-            n_rows = 20_000
-            values = [dict(template[i % 200], member_index=base + r * n_rows + i) for i in range(n_rows)]
+        n_rows = 20_000
+        for _ in range(args.repeats):
+            values = [dict(template[i % 200], member_index=base + i) for i in range(n_rows)]
+            base += n_rows
             t0 = time.perf_counter()
             with session_scope(fleet.direct_url) as s:
                 for k in range(0, n_rows, INSERT_ROWS):
                     s.execute(stmt, values[k : k + INSERT_ROWS]).all()
-            rates.append(n_rows / (time.perf_counter() - t0))
-        print(
-            f"{statistics.median(rates):,.0f} rows/s "
-            f"(runs {', '.join(f'{x:,.0f}' for x in rates)}), one connection"
-        )
+            rates["executemany"].append(n_rows / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            for k in range(0, n_rows, 1000):  # batches of 1,000 members, a transaction each
+                cols = {c: np.concatenate([np.asarray(v)] * 5) for c, v in res.columns.items()}
+                cols["member_index"] = np.arange(1000) + base + k
+                with session_scope(fleet.direct_url) as s:
+                    write_members(s, spec_eid, MemberResults(cols, res.stations_m), [None] * 1000)
+            base += n_rows
+            rates["write_members (COPY)"].append(n_rows / (time.perf_counter() - t0))
+        for name, runs in rates.items():
+            print(
+                f"  {name:22s} {statistics.median(runs):9,.0f} rows/s "
+                f"(runs {', '.join(f'{x:,.0f}' for x in runs)})"
+            )
         print(f"\nload average at end: {os.getloadavg()}")
     finally:
         fleet.close()

@@ -320,13 +320,13 @@ def write_members(
         cols[name] = [json.dumps(v) for v in cols[name]]
     names = ", ".join(MEMBER_WRITE_COLUMNS)
     raw = session.connection().connection.driver_connection
-    rows = list(zip(*cols.values(), strict=True))
+    records = list(zip(*cols.values(), strict=True))
 
     def copy_into(table: str) -> None:
         with raw.cursor() as cur:  # type: ignore[union-attr]
             with cur.copy(f"COPY {table} ({names}) FROM STDIN") as copy:
-                for row in rows:
-                    copy.write_row(row)
+                for record in records:
+                    copy.write_row(record)
 
     index = cols["member_index"]
     stored = (
@@ -338,7 +338,7 @@ def write_members(
                 TrajectoryMember.member_index.between(min(index), max(index)),
             )
         )
-        if rows
+        if records
         else 0
     )
     if not stored:
@@ -352,7 +352,7 @@ def write_members(
             try:
                 copy_into("trajectory_members")
                 cur.execute("RELEASE SAVEPOINT member_copy")
-                return len(rows)
+                return len(records)
             except psycopg.errors.UniqueViolation:
                 # a concurrent attempt stored some of them meanwhile: the staged path skips those
                 cur.execute("ROLLBACK TO SAVEPOINT member_copy")
