@@ -356,3 +356,60 @@ def test_an_extension_is_planned_from_its_own_probe_and_equals_a_fresh_ensemble(
     assert [r[0] for r in stored] == list(range(n + k))
     fresh = _flown(spec, range(n + k))
     assert [r[1] for r in stored] == [float(x) for x in fresh.columns["final_position_m"][:, 0]]
+
+
+def _same_results(a, b) -> None:
+    assert len(a) == len(b)
+    assert list(a.columns) == list(b.columns)
+    for name in a.columns:
+        x, y = np.asarray(a.columns[name]), np.asarray(b.columns[name])
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), name  # bit for bit, NaN where NaN
+        else:
+            assert x.tolist() == y.tolist(), name
+    assert np.array_equal(a.stations_m, b.stations_m)
+
+
+@pytest.mark.parametrize("dialect", ["postgresql", "sqlite"])
+def test_exports_read_from_the_driver_equal_the_orm_rows(iso, tmp_path, dialect):
+    """stored_results (the exports' and figures' reader: columns straight from the driver, each
+    JSON column decoded in one call) builds exactly what member_results builds from ORM rows,
+    for filters, both sort directions, offsets and limits."""
+    from services.catalog.ensembles.members import (
+        list_members,
+        member_conditions,
+        member_results,
+        stored_results,
+    )
+
+    settings = iso
+    if dialect == "sqlite":
+        url = f"sqlite:///{tmp_path / 'e.sqlite3'}"
+        command.upgrade(alembic_config(url), "head")
+        settings = Settings(database_url=url, blob_dir=str(tmp_path / "blobs"), max_ensemble_members=5000)
+    eid, _, spec = _ensemble(settings, n=120, seed=8)
+    res = _flown(spec, range(120))
+    with session_scope(settings.database_url_value) as s:
+        write_members(s, eid, res, [None] * 120)
+    with session_scope(settings.database_url_value) as s:
+        e = s.get(Ensemble, eid)
+        cases = [
+            ({}, "member_index", 0, None),
+            ({"distance_min_m": float(np.median(res.columns["distance_m"]))}, "-distance_m", 3, 20),
+            ({"stop_reason": "horizontal_speed"}, "final_drift_m", 0, 7),
+        ]
+        for filters, sort, offset, limit in cases:
+            cond = member_conditions(ensemble_id=eid, **filters)
+            rows, _ = list_members(session=s, conditions=cond, sort=sort, offset=offset, limit=limit)
+            want = member_results(ensemble=e, rows=rows)
+            got = stored_results(
+                session=s, ensemble=e, conditions=cond, sort=sort, offset=offset, limit=limit
+            )
+            _same_results(got, want)
+        beyond = member_conditions(ensemble_id=eid, index_min=10**6)
+        empty = stored_results(session=s, ensemble=e, conditions=beyond)
+        assert len(empty) == 0
+    if dialect == "sqlite":
+        from services.catalog.db import get_engine
+
+        get_engine(settings.database_url_value).dispose()

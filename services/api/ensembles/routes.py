@@ -217,8 +217,9 @@ def list_members(
             limit=page,
             stations_m=members.stations_of(ensemble),
         )
-    rows, _ = members.list_members(session=session, conditions=cond, sort=sort, offset=offset, limit=limit)
-    results = members.member_results(ensemble=ensemble, rows=rows)
+    results = members.stored_results(
+        session=session, ensemble=ensemble, conditions=cond, sort=sort, offset=offset, limit=limit
+    )
     data = io.BytesIO()  # written in memory: MemberResults' writers take binary file-like objects
     if format == "csv":
         results.to_csv(data)

@@ -11,8 +11,8 @@ from services.catalog.ensembles.members import (
     history,
     list_members,
     member_conditions,
-    member_results,
     stations_of,
+    stored_results,
 )
 from services.catalog.ensembles.models import Ensemble
 from services.catalog.errors import Conflict, NotAvailable, NotFound
@@ -30,8 +30,10 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
     """A study figure of the ensemble's members (``fragmodel.plots.ensemble``) as PNG bytes."""
     if name not in FIGURES:
         raise NotFound(f"no figure named {name!r}; available: {', '.join(FIGURES)}")
-    rows, _ = list_members(session=session, conditions=member_conditions(ensemble_id=ensemble.id), limit=None)
-    if not rows:
+    results = stored_results(
+        session=session, ensemble=ensemble, conditions=member_conditions(ensemble_id=ensemble.id)
+    )
+    if not len(results):
         raise Conflict(f"ensemble {ensemble.id} has no members yet ({ensemble.status})")
     # Imported when a figure is asked for, not with the module: fragmodel.plots loads matplotlib
     # (~1.4 s measured, and tens of MB), which no other request and no job of the API or worker needs.
@@ -39,8 +41,7 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
         from fragmodel.plots import ensemble as plots
     except ImportError as exc:  # pragma: no cover - plots are part of the package
         raise NotAvailable(f"figures are not available: {exc}") from None
-    results = member_results(ensemble=ensemble, rows=rows)
-    title = f"ensemble {ensemble.id} ({len(rows)} members)"
+    title = f"ensemble {ensemble.id} ({len(results)} members)"
     png = io.BytesIO()  # drawn in memory: the plots write to a binary file-like object
     try:
         if name == "distance_histogram":
@@ -57,7 +58,10 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
                 raise Conflict("this ensemble has no drift stations (output.drift_stations_m)")
             plots.plot_drift_boxplots(png, results["station_drift_m"], results.stations_m, title=title)
         else:
-            hist = [history(blobs=blobs, member=r) for r in rows[:200] if r.history_sha256]
+            first, _ = list_members(
+                session=session, conditions=member_conditions(ensemble_id=ensemble.id), limit=200
+            )  # the first 200 members by index, as before
+            hist = [history(blobs=blobs, member=r) for r in first if r.history_sha256]
             if not hist:
                 raise Conflict(
                     f"the {name} figure needs member histories; run the ensemble with "

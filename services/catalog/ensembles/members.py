@@ -184,6 +184,103 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
     return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
 
 
+def fetch_plain(session: Session, query) -> list[tuple]:
+    """The rows of a Core ``select`` of plain columns as tuples. On PostgreSQL straight from the
+    driver's cursor: SQLAlchemy's row objects cost ~1 s of the ~3 s a summary of 10^5 members
+    took (the selected types need no result processing there: floats, integers, text)."""
+    if session.get_bind().dialect.name != "postgresql":
+        return [tuple(r) for r in session.execute(query).all()]
+    compiled = query.compile(dialect=session.get_bind().dialect)
+    raw = session.connection().connection.driver_connection
+    with raw.cursor() as cur:  # type: ignore[union-attr]
+        cur.execute(str(compiled), compiled.params)
+        return cur.fetchall()
+
+
+def _json_rows(texts, n: int) -> list[dict]:
+    """Each row's JSON object text (None: SQL NULL, an empty object) decoded in one ``json.loads``."""
+    import json
+
+    if n == 0:
+        return []
+    return json.loads("[" + ",".join("{}" if t is None else t for t in texts) + "]")
+
+
+def stored_results(
+    *,
+    session: Session,
+    ensemble: Ensemble,
+    conditions: list,
+    sort: str = "member_index",
+    offset: int = 0,
+    limit: int | None = None,
+) -> MemberResults:
+    """The members :func:`list_members` selects, as :func:`member_results` builds them, read
+    column by column straight from the driver with each JSON column decoded in one call: the
+    exports and figures of a 250,000-member ensemble spent ~90 us a member building ORM rows
+    (a CSV export took 31 s, docs/benchmarks.md issue 23)."""
+    from sqlalchemy import Text, cast
+
+    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
+
+    key = sort.lstrip("-")
+    if key not in MEMBER_SORTABLE:
+        raise Invalid(
+            f"cannot sort members by {sort!r}; use one of {', '.join(MEMBER_SORTABLE)}", field="sort"
+        )
+    column = getattr(TrajectoryMember, key)
+    names = [c for c in MEMBER_WRITE_COLUMNS if c not in ("ensemble_id", "history_sha256")]
+    selected = [
+        cast(getattr(TrajectoryMember, c), Text) if c in MEMBER_JSON_COLUMNS else getattr(TrajectoryMember, c)
+        for c in names
+    ]
+    q = (
+        select(*selected)
+        .where(*conditions)
+        .order_by(column.desc() if sort.startswith("-") else column.asc(), TrajectoryMember.member_index)
+        .offset(offset)
+    )
+    if limit is not None:
+        q = q.limit(limit)
+    raw = list(zip(*fetch_plain(session, q), strict=True))
+    n = len(raw[0]) if raw else 0
+    stored = dict(zip(names, raw, strict=True)) if raw else {c: () for c in names}
+    objects = {c: _json_rows(stored[c], n) for c in MEMBER_JSON_COLUMNS}
+    k = len(stations_of(ensemble))
+
+    def column_of(name: str) -> np.ndarray:
+        if name == "case":
+            return np.array([ensemble.spec.get("label", "ensemble")] * n, dtype=object)
+        if name in VECTOR_COLUMNS:
+            where = _STORED_VECTORS[name]
+            if len(where) == 2:
+                values = [o[where[1]] for o in objects[where[0]]]
+            else:
+                values = list(zip(*(stored[c] for c in where), strict=True))
+            return np.array(values, dtype=float).reshape(n, VECTOR_COLUMNS[name])
+        if name in STATION_COLUMNS:
+            skey = _STORED_STATIONS[name]
+            per_station = [o.get(skey, [math.nan] * k) for o in objects["stations"]]
+            return np.array(per_station, dtype=float).reshape(n, k)
+        scalars = stored[name]
+        if name in _INTEGER_COLUMNS:
+            return np.array([0 if v is None else v for v in scalars], dtype=np.int64)
+        if name in _TEXT_COLUMNS:
+            return np.array(scalars, dtype=object)
+        return np.array(scalars, dtype=float)
+
+    cols = {}
+    for name in MEMBER_COLUMNS:
+        try:
+            cols[name] = column_of(name)
+        except (KeyError, AttributeError):
+            raise RuntimeError(
+                f"member column {name!r} of fragmodel.ensemble.results.MEMBER_COLUMNS is not stored "
+                "by the catalogue (TrajectoryMember and member_columns need it)"
+            ) from None
+    return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
+
+
 def history(*, blobs: BlobStore, member: TrajectoryMember) -> dict:
     if not member.history_sha256:
         raise NotFound(

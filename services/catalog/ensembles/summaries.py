@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from fragmodel.jsonsafe import to_jsonable
 from services.catalog.aero.models import AeroDatabase
 from services.catalog.db import utcnow
-from services.catalog.ensembles.members import stations_of
+from services.catalog.ensembles.members import fetch_plain, stations_of
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.fragments.models import Fragment
 
@@ -195,19 +195,6 @@ def _drift_rows(texts: list[str | None], k: int) -> np.ndarray:
     return np.array(values, dtype=float).reshape(len(texts), k)
 
 
-def _fetch_plain(session: Session, query) -> list[tuple]:
-    """The rows of a Core ``select`` of plain columns as tuples. On PostgreSQL straight from the
-    driver's cursor: SQLAlchemy's row objects cost ~1 s of the ~3 s a summary of 10^5 members
-    took (the selected types need no result processing there: floats, integers, text)."""
-    if session.get_bind().dialect.name != "postgresql":
-        return [tuple(r) for r in session.execute(query).all()]
-    compiled = query.compile(dialect=session.get_bind().dialect)
-    raw = session.connection().connection.driver_connection
-    with raw.cursor() as cur:  # type: ignore[union-attr]
-        cur.execute(str(compiled), compiled.params)
-        return cur.fetchall()
-
-
 def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | None:
     """The stored members' columns that :func:`fragmodel.ensemble.summary.summarize` and
     :func:`warnings_of` read, as a ``MemberResults`` (None when there is no member yet)."""
@@ -219,7 +206,7 @@ def _stored_members(session: Session, ensemble: Ensemble) -> MemberResults | Non
         .where(TrajectoryMember.ensemble_id == ensemble.id)
         .order_by(TrajectoryMember.member_index)
     )
-    cols = list(zip(*_fetch_plain(session, query), strict=True))
+    cols = list(zip(*fetch_plain(session, query), strict=True))
     if not cols:
         return None
     n, stations = len(cols[0]), stations_of(ensemble)
