@@ -158,10 +158,12 @@ def test_browse_filter_open_and_watch_progress(server, driver, tmp_path):
         driver.save_screenshot(str(shots / "list-desktop.png"))
 
         # open the fragment while its ensemble runs
+        # 800 members in jobs of 5: several of the page's 1 s polls while it runs (200 finished
+        # within one poll once a job's fixed cost shrank, issue 23)
         ens = cat.create_ensemble(
             rod.id,
             aero_database_id=table.id,
-            n=200,
+            n=800,
             seed=3,
             stop={"horizontal_speed_m_s": 1200.0},
             output={"drift_stations_m": [5.0, 10.0], "history_every": 50},
@@ -196,7 +198,7 @@ def test_browse_filter_open_and_watch_progress(server, driver, tmp_path):
             f"no intermediate progress seen: {sorted(seen)}"
         )
         done = cat.get_ensemble(ens.id)
-        assert done.status == "done" and done.n_done == 200, done
+        assert done.status == "done" and done.n_done == 800, done
 
         # after the reload: statistics, figures and downloads of the done ensemble
         _wait(lambda: driver.find_elements(By.CSS_SELECTOR, "table.stats"), "the statistics table")

@@ -8,6 +8,8 @@ A batch inserts its members with ``ON CONFLICT (ensemble_id, member_index) DO NO
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -184,6 +186,21 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
     return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
 
 
+@contextmanager
+def driver_errors(statement: str) -> Iterator[None]:
+    """Raise the driver's errors of a block that uses psycopg directly (COPY, a plain fetch) as
+    SQLAlchemy's, as every other statement's are: a lock or statement timeout, a lost
+    connection is then ``sqlalchemy.exc.OperationalError``, which the job machinery retries
+    (``jobs.execute.is_transient``); seen: a lock timeout inside the COPY failed its job at once."""
+    import psycopg
+    from sqlalchemy.exc import DBAPIError
+
+    try:
+        yield
+    except psycopg.Error as exc:
+        raise DBAPIError.instance(statement, None, exc, psycopg.Error) from exc
+
+
 def fetch_plain(session: Session, query) -> list[tuple]:
     """The rows of a Core ``select`` of plain columns as tuples. On PostgreSQL straight from the
     driver's cursor: SQLAlchemy's row objects cost ~1 s of the ~3 s a summary of 10^5 members
@@ -192,7 +209,7 @@ def fetch_plain(session: Session, query) -> list[tuple]:
         return [tuple(r) for r in session.execute(query).all()]
     compiled = query.compile(dialect=session.get_bind().dialect)
     raw = session.connection().connection.driver_connection
-    with raw.cursor() as cur:  # type: ignore[union-attr]
+    with driver_errors(str(compiled)), raw.cursor() as cur:  # type: ignore[union-attr]
         cur.execute(str(compiled), compiled.params)
         return cur.fetchall()
 
@@ -444,7 +461,7 @@ def write_members(
         # server's CPU is taken from the workers' flights)
         import psycopg
 
-        with raw.cursor() as cur:  # type: ignore[union-attr]
+        with driver_errors("COPY trajectory_members"), raw.cursor() as cur:  # type: ignore[union-attr]
             cur.execute("SAVEPOINT member_copy")
             try:
                 copy_into("trajectory_members")
@@ -459,7 +476,8 @@ def write_members(
             f"SELECT {names} FROM trajectory_members WITH NO DATA"
         )
     )
-    copy_into(_STAGE)
+    with driver_errors(f"COPY {_STAGE}"):
+        copy_into(_STAGE)
     result = session.execute(
         text(
             f"INSERT INTO trajectory_members ({names}) SELECT {names} FROM {_STAGE} "
