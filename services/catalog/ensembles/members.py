@@ -8,7 +8,7 @@ A batch inserts its members with ``ON CONFLICT (ensemble_id, member_index) DO NO
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
@@ -75,23 +75,23 @@ def member_conditions(
     return cond
 
 
-def list_members(
-    *, session: Session, conditions: list, sort: str = "member_index", offset: int = 0, limit: int | None = 50
-) -> tuple[list[TrajectoryMember], int]:
+def _member_order(sort: str) -> tuple:
+    """The ORDER BY of a member listing: ``sort`` (``-`` prefix: descending), then the index."""
     key = sort.lstrip("-")
     if key not in MEMBER_SORTABLE:
         raise Invalid(
             f"cannot sort members by {sort!r}; use one of {', '.join(MEMBER_SORTABLE)}", field="sort"
         )
     column = getattr(TrajectoryMember, key)
-    order = column.desc() if sort.startswith("-") else column.asc()
+    return (column.desc() if sort.startswith("-") else column.asc(), TrajectoryMember.member_index)
+
+
+def list_members(
+    *, session: Session, conditions: list, sort: str = "member_index", offset: int = 0, limit: int | None = 50
+) -> tuple[list[TrajectoryMember], int]:
+    order = _member_order(sort)
     count = session.scalar(select(func.count()).select_from(TrajectoryMember).where(*conditions))
-    q = (
-        select(TrajectoryMember)
-        .where(*conditions)
-        .order_by(order, TrajectoryMember.member_index)
-        .offset(offset)
-    )
+    q = select(TrajectoryMember).where(*conditions).order_by(*order).offset(offset)
     if limit is not None:
         q = q.limit(limit)
     return list(session.scalars(q)), int(count or 0)
@@ -142,7 +142,14 @@ _TEXT_COLUMNS = ("case", "stop_reason", "tumbling")
 
 
 def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> MemberResults:
-    """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export).
+    """The stored rows as a ``fragmodel.ensemble.results.MemberResults`` (for CSV/Parquet export;
+    :func:`stored_results` reads the same without ORM rows)."""
+    return _results_of(ensemble, len(rows), lambda c: [getattr(r, c) for r in rows])
+
+
+def _results_of(ensemble: Ensemble, n: int, stored: Callable[[str], Sequence]) -> MemberResults:
+    """``MemberResults`` of ``n`` stored members, ``stored(column)`` giving a stored column's
+    ``n`` values (the JSON columns decoded to dicts).
 
     Built column by column from the library's one list, ``MEMBER_COLUMNS``, so the export has
     every column ``fragmodel study`` writes; a library column this catalogue does not store is a
@@ -151,7 +158,6 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
 
     from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
 
-    n = len(rows)
     k = len(stations_of(ensemble))
 
     def column(name: str) -> np.ndarray:
@@ -160,19 +166,20 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
         if name in VECTOR_COLUMNS:
             where = _STORED_VECTORS[name]
             if len(where) == 2:
-                values = [getattr(r, where[0])[where[1]] for r in rows]
+                values = [o[where[1]] for o in stored(where[0])]
             else:
-                values = [[getattr(r, c) for c in where] for r in rows]
+                values = list(zip(*(stored(c) for c in where), strict=True))
             return np.array(values, dtype=float).reshape(n, VECTOR_COLUMNS[name])
         if name in STATION_COLUMNS:
             key = _STORED_STATIONS[name]
-            return np.array([r.stations.get(key, [math.nan] * k) for r in rows], dtype=float).reshape(n, k)
-        values = [getattr(r, name) for r in rows]
+            per_station = [o.get(key, [math.nan] * k) for o in stored("stations")]
+            return np.array(per_station, dtype=float).reshape(n, k)
+        scalars = stored(name)
         if name in _INTEGER_COLUMNS:
-            return np.array([0 if v is None else v for v in values], dtype=np.int64)
+            return np.array([0 if v is None else v for v in scalars], dtype=np.int64)
         if name in _TEXT_COLUMNS:
-            return np.array(values, dtype=object)
-        return np.array(values, dtype=float)
+            return np.array(scalars, dtype=object)
+        return np.array(scalars, dtype=float)
 
     cols = {}
     for name in MEMBER_COLUMNS:
@@ -181,7 +188,7 @@ def member_results(*, ensemble: Ensemble, rows: list[TrajectoryMember]) -> Membe
         except (KeyError, AttributeError):
             raise RuntimeError(
                 f"member column {name!r} of fragmodel.ensemble.results.MEMBER_COLUMNS is not stored "
-                "by the catalogue (TrajectoryMember and _member_rows need it)"
+                "by the catalogue (TrajectoryMember and member_columns need it)"
             ) from None
     return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
 
@@ -238,64 +245,19 @@ def stored_results(
     (a CSV export took 31 s, docs/benchmarks.md issue 23)."""
     from sqlalchemy import Text, cast
 
-    from fragmodel.ensemble.results import MEMBER_COLUMNS, STATION_COLUMNS, VECTOR_COLUMNS, MemberResults
-
-    key = sort.lstrip("-")
-    if key not in MEMBER_SORTABLE:
-        raise Invalid(
-            f"cannot sort members by {sort!r}; use one of {', '.join(MEMBER_SORTABLE)}", field="sort"
-        )
-    column = getattr(TrajectoryMember, key)
     names = [c for c in MEMBER_WRITE_COLUMNS if c not in ("ensemble_id", "history_sha256")]
     selected = [
         cast(getattr(TrajectoryMember, c), Text) if c in MEMBER_JSON_COLUMNS else getattr(TrajectoryMember, c)
         for c in names
     ]
-    q = (
-        select(*selected)
-        .where(*conditions)
-        .order_by(column.desc() if sort.startswith("-") else column.asc(), TrajectoryMember.member_index)
-        .offset(offset)
-    )
+    q = select(*selected).where(*conditions).order_by(*_member_order(sort)).offset(offset)
     if limit is not None:
         q = q.limit(limit)
     raw = list(zip(*fetch_plain(session, q), strict=True))
     n = len(raw[0]) if raw else 0
-    stored = dict(zip(names, raw, strict=True)) if raw else {c: () for c in names}
-    objects = {c: _json_rows(stored[c], n) for c in MEMBER_JSON_COLUMNS}
-    k = len(stations_of(ensemble))
-
-    def column_of(name: str) -> np.ndarray:
-        if name == "case":
-            return np.array([ensemble.spec.get("label", "ensemble")] * n, dtype=object)
-        if name in VECTOR_COLUMNS:
-            where = _STORED_VECTORS[name]
-            if len(where) == 2:
-                values = [o[where[1]] for o in objects[where[0]]]
-            else:
-                values = list(zip(*(stored[c] for c in where), strict=True))
-            return np.array(values, dtype=float).reshape(n, VECTOR_COLUMNS[name])
-        if name in STATION_COLUMNS:
-            skey = _STORED_STATIONS[name]
-            per_station = [o.get(skey, [math.nan] * k) for o in objects["stations"]]
-            return np.array(per_station, dtype=float).reshape(n, k)
-        scalars = stored[name]
-        if name in _INTEGER_COLUMNS:
-            return np.array([0 if v is None else v for v in scalars], dtype=np.int64)
-        if name in _TEXT_COLUMNS:
-            return np.array(scalars, dtype=object)
-        return np.array(scalars, dtype=float)
-
-    cols = {}
-    for name in MEMBER_COLUMNS:
-        try:
-            cols[name] = column_of(name)
-        except (KeyError, AttributeError):
-            raise RuntimeError(
-                f"member column {name!r} of fragmodel.ensemble.results.MEMBER_COLUMNS is not stored "
-                "by the catalogue (TrajectoryMember and member_columns need it)"
-            ) from None
-    return MemberResults(cols, np.array(stations_of(ensemble), dtype=float))
+    stored: dict[str, Sequence] = dict(zip(names, raw, strict=True)) if raw else {c: () for c in names}
+    stored.update({c: _json_rows(stored[c], n) for c in MEMBER_JSON_COLUMNS})
+    return _results_of(ensemble, n, stored.__getitem__)
 
 
 def history(*, blobs: BlobStore, member: TrajectoryMember) -> dict:
