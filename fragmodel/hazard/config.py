@@ -31,7 +31,9 @@ the file before anything runs.
 
 ``[[shapes]]`` (default: one ``example`` shape), each: ``kind`` = ``"example"`` (the bundled
 fragment) | ``"chunky"`` | ``"plate"`` | ``"rod"`` (synthetic, with ``seed`` = 0) | ``"mesh"``
-(``mesh`` = path relative to the TOML, ``length_unit`` = "m" | "cm" | "mm" | "in");
+(``mesh`` = path relative to the TOML, ``length_unit`` = "m" | "cm" | "mm" | "in") |
+``"catalogue"`` (``fragment_id`` and optionally ``aero_database_id``: a fragment and table stored in
+the catalogue; only the catalogue flies it, ``fragcat hazard submit``);
 ``fraction`` = 1 (share of the members; the shares are normalised to sum to 1);
 ``density_kg_m3`` = 7800; ``table`` = "T.npz" (optional coefficient table; else built, see
 [aero]); ``name`` (optional, unique; default from kind and seed or the mesh file).
@@ -95,7 +97,7 @@ _WHERE = "hazard"
 #: The file's top-level sections (``shapes`` is an array of tables).
 SECTIONS = ("source", "shapes", "aero", "flight", "ensemble", "grid", "criteria", "output")
 SOURCE_KINDS = ("cylinder", "zones", "isotropic")
-SHAPE_KINDS = ("example", "chunky", "plate", "rod", "mesh")
+SHAPE_KINDS = ("example", "chunky", "plate", "rod", "mesh", "catalogue")
 AERO_KINDS = ("table", "none", "constant_drag")
 #: Mach numbers of a built table; below 1.2 the table builder extrapolates (and says so).
 DEFAULT_MACH = (0.01, 0.5, 0.8, 1.2, 2.0, 3.0, 4.5, 6.5, 9.0)
@@ -311,7 +313,8 @@ def _parse_source(s: Any, base_dir: Path | None) -> SourceConfig:
     return SourceConfig(kind, p, zones)
 
 
-_SHAPE_KEYS = ("kind", "fraction", "seed", "mesh", "length_unit", "density_kg_m3", "table", "name")
+_SHAPE_KEYS = ("kind", "fraction", "seed", "mesh", "length_unit", "density_kg_m3", "table", "name",
+               "fragment_id", "aero_database_id")
 
 
 @dataclass(frozen=True)
@@ -320,13 +323,17 @@ class ShapeConfig:
 
     Attributes
     ----------
-    kind : "example" | "chunky" | "plate" | "rod" | "mesh"
+    kind : "example" | "chunky" | "plate" | "rod" | "mesh" | "catalogue"
     name : str, unique among the shapes (the ``shape`` column of members.parquet)
     fraction : float, share of the members (the shapes' fractions sum to 1)
     seed : int or None, the synthetic shape's seed (chunky, plate, rod)
     mesh : Path or None (mesh); length_unit : str or None (mesh)
     density_kg_m3 : float, kg/m^3
     table : Path or None, a coefficient table file (else the table is built from [aero])
+    fragment_id, aero_database_id : int or None, a catalogue fragment and (optionally) one of
+        its coefficient tables (catalogue; flown by the catalogue's workers, which resolve them;
+        without a table id the table is built from [aero] as for a mesh); its density is the
+        stored fragment's
     """
 
     kind: str
@@ -337,10 +344,16 @@ class ShapeConfig:
     length_unit: str | None = None
     density_kg_m3: float = 7800.0
     table: Path | None = None
+    fragment_id: int | None = None
+    aero_database_id: int | None = None
 
     def to_dict(self) -> dict:
-        d: dict[str, Any] = {"kind": self.kind, "name": self.name, "fraction": self.fraction,
-                             "density_kg_m3": self.density_kg_m3}
+        d: dict[str, Any] = {"kind": self.kind, "name": self.name, "fraction": self.fraction}
+        if self.kind == "catalogue":
+            d["fragment_id"] = self.fragment_id
+            d["aero_database_id"] = self.aero_database_id
+            return d
+        d["density_kg_m3"] = self.density_kg_m3
         if self.seed is not None:
             d["seed"] = self.seed
         if self.mesh is not None:
@@ -374,6 +387,24 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
         elif _given(s, "seed"):
             raise _fail(f"{P}.seed", f"applies to the synthetic kinds chunky, plate, rod (kind is {kind!r})")
         mesh = unit = None
+        frag_id = table_id = None
+        if kind == "catalogue":
+            if not _given(s, "fragment_id"):
+                raise _fail(f"{P}.fragment_id", "missing (the catalogue fragment's id)")
+            frag_id = _int(s, "fragment_id", P, 0, ge=1)
+            if _given(s, "aero_database_id"):
+                if aero_kind != "table":
+                    raise _fail(f"{P}.aero_database_id",
+                                f"applies to aero.kind = 'table' only (it is {aero_kind!r})")
+                table_id = _int(s, "aero_database_id", P, 0, ge=1)
+            for key in ("density_kg_m3", "table"):
+                if _given(s, key):
+                    raise _fail(f"{P}.{key}", "does not apply to a catalogue fragment (its density is "
+                                "stored with it; its table is aero_database_id)")
+        else:
+            for key in ("fragment_id", "aero_database_id"):
+                if _given(s, key):
+                    raise _fail(f"{P}.{key}", f"applies to kind 'catalogue' only (kind is {kind!r})")
         if kind == "mesh":
             if not _given(s, "mesh"):
                 raise _fail(f"{P}.mesh", "missing (the mesh file, relative to the TOML file)")
@@ -393,7 +424,7 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
                 raise _fail(f"{P}.table", f"applies to aero.kind = 'table' only (it is {aero_kind!r})")
             table = _file(s, "table", P, base_dir, "coefficient table")
         name = _str(s, "name", P)
-        raw.append((kind, name, fraction, seed, mesh, unit, density, table))
+        raw.append((kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id))
     total = sum(r[2] for r in raw)
     names: list[str] = []
     for i, r in enumerate(raw):
@@ -401,16 +432,18 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
             raise _fail(f"shapes[{i}].name", f"{r[1]!r} is already the name of another shape")
     explicit = {r[1] for r in raw if r[1] is not None}
     out = []
-    for kind, name, fraction, seed, mesh, unit, density, table in raw:
+    for kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id in raw:
         if name is None:
-            base = (kind if kind == "example" else mesh.stem if mesh is not None else f"{kind}-{seed}")
+            base = (kind if kind == "example" else mesh.stem if mesh is not None
+                    else f"fragment-{frag_id}" if kind == "catalogue" else f"{kind}-{seed}")
             name = base
             k = 2
             while name in explicit or name in names:
                 name = f"{base}-{k}"
                 k += 1
         names.append(name)
-        out.append(ShapeConfig(kind, name, fraction / total, seed, mesh, unit, density, table))
+        out.append(ShapeConfig(kind, name, fraction / total, seed, mesh, unit, density, table, frag_id,
+                               table_id))
     return tuple(out)
 
 

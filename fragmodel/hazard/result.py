@@ -130,6 +130,29 @@ class HazardMembers:
                 kw[f.name] = np.concatenate([getattr(p, f.name) for p in parts])
         return cls(**kw)
 
+    def to_npz_bytes(self) -> bytes:
+        """Every field as one ``.npz`` (compressed; float64 and int64 exactly, strings as
+        unicode arrays): how a batch of members is stored and sent between processes."""
+        import io
+
+        buf = io.BytesIO()
+        arrays = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+        for name in ("shape", "stop_reason"):
+            arrays[name] = np.asarray(arrays[name], dtype=str)
+        np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
+        return buf.getvalue()
+
+    @classmethod
+    def from_npz_bytes(cls, data: bytes) -> HazardMembers:
+        """The members of :meth:`to_npz_bytes`'s bytes."""
+        import io
+
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            missing = [f.name for f in fields(cls) if f.name not in z.files]
+            if missing:
+                raise ValueError(f"hazard members file lacks {', '.join(missing)}")
+            return cls(**{f.name: z[f.name] for f in fields(cls)})
+
 
 @dataclass
 class HazardResult:

@@ -21,7 +21,9 @@ import numpy as np
 
 from fragmodel.hazard.result import HazardMembers, HazardResult
 
-__all__ = ["ShapeModel", "run_hazard", "fly_members", "member_draws", "build_shapes", "flight_config"]
+__all__ = ["ShapeModel", "run_hazard", "fly_members", "member_draws", "build_shapes", "flight_config",
+           "assemble_result", "member_warnings", "shape_fragment", "shape_table", "shape_model",
+           "study_flight_config"]
 
 GROUND_SOUND_SPEED_M_S = 340.294  # US-1976 at sea level: the speed that "subsonic" is judged by
 CHUNK_MIN, CHUNK_MAX = 64, 1024  # members per flight chunk (about 4 chunks per core, within these)
@@ -38,62 +40,102 @@ class ShapeModel:
     info: dict
 
 
-def build_shapes(config, *, base_dir=None, progress=None) -> list[ShapeModel]:
+def build_shapes(config, *, base_dir=None, progress=None, resolve=None) -> list[ShapeModel]:
     """The shapes of ``config.shapes`` with their aerodynamic models (tables built with the
-    Newtonian surrogate unless a table file is given)."""
-    from pathlib import Path
+    Newtonian surrogate unless a table file is given).
 
-    from fragmodel.aero import table_for_fragment
-    from fragmodel.aero.analytic import ConstantDrag, NoAero
-    from fragmodel.aero.build import build_table
-    from fragmodel.aero.table import CoefficientTable
-    from fragmodel.geometry import Fragment, example_fragment
-    from fragmodel.geometry.shapes import synthetic_fragment
-
+    ``resolve(shape_config) -> (Fragment, CoefficientTable or None)``: how a ``catalogue`` shape
+    (a stored fragment and table) becomes a science fragment and table; only the catalogue can,
+    so without it such a shape is refused."""
     out: list[ShapeModel] = []
-    aero_cfg = config.aero
     for j, sh in enumerate(config.shapes):
-        kind = sh.kind
-        density = float(sh.density_kg_m3)
-        name = getattr(sh, "name", None) or (kind if kind in ("example", "mesh") else f"{kind}-{sh.seed}")
-        if kind == "example":
-            frag = example_fragment()
-            if frag.mesh is not None and abs(density - (frag.density_kg_m3 or density)) > 1e-9:
-                frag = Fragment.from_mesh(frag.mesh, density, name="example")
-        elif kind == "mesh":
-            path = Path(sh.mesh)
-            if base_dir is not None and not path.is_absolute():
-                path = Path(base_dir) / path
-            frag = Fragment.from_mesh_file(path, sh.length_unit, density, name=path.stem)
-            name = getattr(sh, "name", None) or path.stem
+        if sh.kind == "catalogue":
+            if resolve is None:
+                raise ValueError(f"shapes[{j}]: kind 'catalogue' (fragment {sh.fragment_id}) is a fragment "
+                                 "stored in the catalogue: submit the study to it (fragcat hazard submit)")
+            frag, table = resolve(sh)
         else:
-            mesh = synthetic_fragment(int(sh.seed), 0.03, kind=kind, density_kg_m3=density)
-            frag = Fragment.from_mesh(mesh, density, name=name)
-        aero: Any
-        if aero_cfg.kind == "none":
-            aero = NoAero()
-        elif aero_cfg.kind == "constant_drag":
-            area = float(frag.mass.surface_area_m2 or 0.0) / 4.0  # Cauchy: mean presented area S/4
-            aero = ConstantDrag(float(aero_cfg.cd), area)
-        else:
-            table_file = getattr(sh, "table", None)
-            if table_file:
-                tp = Path(table_file)
-                if base_dir is not None and not tp.is_absolute():
-                    tp = Path(base_dir) / tp
-                table = CoefficientTable.load(tp)
-            else:
-                table = build_table(frag, list(aero_cfg.mach), float(aero_cfg.step_deg),
-                                    options={"rate_damping": bool(aero_cfg.rate_damping)})
-            aero = table_for_fragment(table, frag, warn=False)
-        info = {"name": name, "kind": kind, "mass_kg": frag.mass.mass_kg,
-                "characteristic_length_m": frag.mass.characteristic_length_m,
-                "surface_area_m2": frag.mass.surface_area_m2, "density_kg_m3": density,
-                "fraction": float(sh.fraction), "aero": _aero_info(aero)}
-        out.append(ShapeModel(name, frag, aero, info))
+            frag = shape_fragment(sh, base_dir=base_dir)
+            table = shape_table(sh, frag, config.aero, base_dir=base_dir)
+        out.append(shape_model(sh, frag, table, config.aero))
         if progress is not None:
             progress(j + 1, len(config.shapes))
     return out
+
+
+def shape_fragment(sh, *, base_dir=None):
+    """The science fragment (mass properties at its own size) of a bundled, synthetic or mesh
+    shape (:class:`~fragmodel.hazard.config.ShapeConfig`)."""
+    from pathlib import Path
+
+    from fragmodel.geometry import Fragment, example_fragment
+    from fragmodel.geometry.shapes import synthetic_fragment
+
+    kind = sh.kind
+    density = float(sh.density_kg_m3)
+    if kind == "example":
+        frag = example_fragment()
+        if frag.mesh is not None and abs(density - (frag.density_kg_m3 or density)) > 1e-9:
+            frag = Fragment.from_mesh(frag.mesh, density, name="example")
+        return frag
+    if kind == "mesh":
+        path = Path(sh.mesh)
+        if base_dir is not None and not path.is_absolute():
+            path = Path(base_dir) / path
+        return Fragment.from_mesh_file(path, sh.length_unit, density, name=path.stem)
+    if kind in ("chunky", "plate", "rod"):
+        mesh = synthetic_fragment(int(sh.seed), 0.03, kind=kind, density_kg_m3=density)
+        return Fragment.from_mesh(mesh, density, name=sh.name)
+    raise ValueError(f"shape {sh.name!r}: kind {kind!r} has no bundled fragment")
+
+
+def shape_table(sh, frag, aero_cfg, *, base_dir=None):
+    """The shape's coefficient table as the study flies it before it is moved to the fragment
+    (its ``table`` file, or built by the Newtonian surrogate from ``[aero]``), or None when
+    ``aero.kind`` is not ``table``."""
+    from pathlib import Path
+
+    from fragmodel.aero.build import build_table
+    from fragmodel.aero.table import CoefficientTable
+
+    if aero_cfg.kind != "table":
+        return None
+    table_file = getattr(sh, "table", None)
+    if table_file:
+        tp = Path(table_file)
+        if base_dir is not None and not tp.is_absolute():
+            tp = Path(base_dir) / tp
+        return CoefficientTable.load(tp)
+    return build_table(frag, list(aero_cfg.mach), float(aero_cfg.step_deg),
+                       options={"rate_damping": bool(aero_cfg.rate_damping)})
+
+
+def shape_model(sh, frag, table, aero_cfg) -> ShapeModel:
+    """A :class:`ShapeModel` from its fragment and table (``None`` unless ``aero.kind`` is
+    ``table``): the table moved to the fragment, or the analytic model of ``[aero]``."""
+    from fragmodel.aero import table_for_fragment
+    from fragmodel.aero.analytic import ConstantDrag, NoAero
+
+    aero: Any
+    if aero_cfg.kind == "none":
+        aero = NoAero()
+    elif aero_cfg.kind == "constant_drag":
+        area = float(frag.mass.surface_area_m2 or 0.0) / 4.0  # Cauchy: mean presented area S/4
+        aero = ConstantDrag(float(aero_cfg.cd), area)
+    else:
+        if table is None:
+            raise ValueError(f"shape {sh.name!r}: aero.kind = 'table' needs a coefficient table")
+        aero = table_for_fragment(table, frag, warn=False)
+    density = float(sh.density_kg_m3)
+    if sh.kind == "catalogue" and frag.density_kg_m3:
+        density = float(frag.density_kg_m3)  # the stored fragment's
+    info = {"name": sh.name, "kind": sh.kind, "mass_kg": frag.mass.mass_kg,
+            "characteristic_length_m": frag.mass.characteristic_length_m,
+            "surface_area_m2": frag.mass.surface_area_m2, "density_kg_m3": density,
+            "fraction": float(sh.fraction), "aero": _aero_info(aero)}
+    if sh.kind == "catalogue":
+        info.update(fragment_id=sh.fragment_id, aero_database_id=sh.aero_database_id)
+    return ShapeModel(sh.name, frag, aero, info)
 
 
 def _aero_info(aero) -> dict:
@@ -164,6 +206,13 @@ def flight_config(config, grid, height_m: float, slowest_launch_m_s: float):
                         range_stations_m=tuple(float(r) for r in grid.centres_m))
 
 
+def study_flight_config(config, source, grid):
+    """:func:`flight_config` of a study: the slowest launch is the source's slowest zone (not the
+    slowest member drawn), so a member's flight does not depend on which others fly with it."""
+    speeds = [float(z.speed_m_s) for z in getattr(source, "zones", ()) if z.count > 0]
+    return flight_config(config, grid, source.height_m, min(speeds) if speeds else 1.0)
+
+
 def fly_members(config, source, shapes: list[ShapeModel], grid, indices, *, workers=None,
                 progress=None) -> tuple[HazardMembers, list[str]]:
     """Sample and fly members ``indices`` of a study. Returns the members (weights for this set
@@ -182,7 +231,7 @@ def fly_members(config, source, shapes: list[ShapeModel], grid, indices, *, work
     y0[:, 3:6] = field.speed_m_s[:, None] * field.direction
     y0[:, 6:10] = draws["quaternion"]
     y0[:, 10:13] = draws["omega_body_rad_s"]
-    cfg = flight_config(config, grid, source.height_m, float(np.min(field.speed_m_s)) if n else 1.0)
+    cfg = study_flight_config(config, source, grid)
     nr = grid.centres_m.size
     stop = np.zeros(n, dtype=np.int64)
     t = np.zeros(n)
@@ -285,6 +334,14 @@ def fly_members(config, source, shapes: list[ShapeModel], grid, indices, *, work
     return members, notes
 
 
+def member_warnings(config, source, grid, members: HazardMembers) -> list[str]:
+    """The warnings of a set of members as :func:`fly_members` gives them for the same set in
+    one call (zones that drew no member, Mach clamps, subsonic, stops): what a study assembled
+    from batches of members reports."""
+    out = list(source.missing_zone_warnings(members.zone)) if hasattr(source, "missing_zone_warnings") else []
+    return out + _flight_warnings(members, study_flight_config(config, source, grid))
+
+
 def _azimuth_deg(x, y):
     """Azimuth in degrees counter-clockwise from +x (east), in [0, 360)."""
     a = np.mod(np.degrees(np.arctan2(y, x)), 360.0)
@@ -324,14 +381,12 @@ def run_hazard(config, *, progress=None, workers=None, base_dir=None) -> HazardR
     HazardResult
     """
     from fragmodel.flight.pool import progress_bar
-    from fragmodel.hazard import analysis as A
 
     t_all = time.perf_counter()
     source = config.source_object()
     grid = config.grid_object()
     crit = config.criteria_object()
     n = int(config.ensemble.n)
-    seed = int(config.ensemble.seed)
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
     shapes = build_shapes(config, base_dir=base_dir or getattr(config, "base_dir", None))
@@ -339,12 +394,35 @@ def run_hazard(config, *, progress=None, workers=None, base_dir=None) -> HazardR
     t0 = time.perf_counter()
     bar = progress_bar(n, progress)
     try:
-        members, notes = fly_members(config, source, shapes, grid, np.arange(n), workers=workers,
+        members, _notes = fly_members(config, source, shapes, grid, np.arange(n), workers=workers,
                                      progress=bar if bar is not None else False)
     finally:
         if bar is not None and bar is not progress:
             bar.close()
     timing["flights"] = time.perf_counter() - t0
+    result = assemble_result(config, members, [s.info for s in shapes], source=source, grid=grid,
+                             criteria=crit, timing=timing)
+    result.timing_s["total"] = time.perf_counter() - t_all
+    return result
+
+
+def assemble_result(config, members: HazardMembers, shapes_info: list[dict], *, source=None, grid=None,
+                    criteria=None, timing: dict | None = None) -> HazardResult:
+    """The study of ``members`` (all of a study's, in member order, however and wherever they
+    were flown): their weights for this set, the analysis of all of them and of the first
+    quarter, the baselines and every warning. :func:`run_hazard` ends here, and so does a study
+    whose members were flown in batches (the catalogue): the same members give the same result.
+    """
+    from fragmodel.hazard import analysis as A
+
+    source = config.source_object() if source is None else source
+    grid = config.grid_object() if grid is None else grid
+    crit = config.criteria_object() if criteria is None else criteria
+    timing = dict(timing or {})
+    n = members.n
+    seed = int(config.ensemble.seed)
+    members.weight = source.weights(members.zone).astype(float)
+    notes = member_warnings(config, source, grid, members)
     t0 = time.perf_counter()
     boot = int(config.output.bootstrap)
     p_target = float(config.criteria.p_hit)
@@ -364,10 +442,9 @@ def run_hazard(config, *, progress=None, workers=None, base_dir=None) -> HazardR
         warns.append(f"the hazardous fragment distance of the first {quarter.n} members "
                      f"({_fmt(d4.get('value'))} m) lies outside the 95 % interval of all {n} "
                      f"({_fmt_ci(d1.get('ci95'))} m): not converged, fly more members")
-    timing["total"] = time.perf_counter() - t_all
     return HazardResult(config=config, source=desc, grid=grid, criteria=crit, members=members,
                         analysis=analysis, convergence=convergence, tp12=tp12, policy=policy,
-                        shapes=[s.info for s in shapes], warnings=warns, timing_s=timing, seed=seed, n=n)
+                        shapes=list(shapes_info), warnings=warns, timing_s=timing, seed=seed, n=n)
 
 
 def _fmt(v) -> str:

@@ -814,13 +814,18 @@ class _ZonedSource:
         direction = ((sin_t * np.cos(phi))[:, None] * e1 + (sin_t * np.sin(phi))[:, None] * e2
                      + cos_t[:, None] * self.axis)
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-        n_in = np.bincount(zone, minlength=len(self.zones))
-        warnings = tuple(
-            f"source zone {k} ({z.theta1_deg:g}-{z.theta2_deg:g} deg, {z.count:g} fragments) drew no member: "
-            f"its fragments are missing from the weights"
-            for k, z in enumerate(self.zones) if z.count > 0 and n_in[k] == 0 and n > 0)
         return FragmentField(mass_kg=mass, speed_m_s=speed, direction=direction, zone=zone,
-                             weight=self.weights(zone), warnings=warnings)
+                             weight=self.weights(zone), warnings=self.missing_zone_warnings(zone))
+
+    def missing_zone_warnings(self, zone) -> tuple[str, ...]:
+        """One warning per zone with fragments that none of the members ``zone`` (their zone
+        indices) drew: its fragments are missing from the weights."""
+        z = np.asarray(zone, dtype=np.int64)
+        n_in = np.bincount(z, minlength=len(self.zones))
+        return tuple(
+            f"source zone {k} ({zz.theta1_deg:g}-{zz.theta2_deg:g} deg, {zz.count:g} fragments) drew no "
+            f"member: its fragments are missing from the weights"
+            for k, zz in enumerate(self.zones) if zz.count > 0 and n_in[k] == 0 and z.size > 0)
 
     def _describe_core(self) -> dict:
         return {

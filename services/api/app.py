@@ -50,6 +50,7 @@ def create_app(
     from services.api.aero.routes import router as aero_router
     from services.api.ensembles.routes import router as ensembles_router
     from services.api.fragments.routes import router as fragments_router
+    from services.api.hazard.routes import router as hazard_router
     from services.api.system.metrics import router as metrics_router
     from services.api.system.routes import router as system_router
 
@@ -89,7 +90,15 @@ def create_app(
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
-    routers = (system_router, metrics_router, fragments_router, aero_router, cfd_router, ensembles_router)
+    routers = (
+        system_router,
+        metrics_router,
+        fragments_router,
+        aero_router,
+        cfd_router,
+        ensembles_router,
+        hazard_router,
+    )
     for router in routers:
         app.include_router(router)
     from services.api import web

@@ -6,6 +6,7 @@ from services.catalog.blobs.models import Blob
 from services.catalog.db import Base
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.fragments.models import Fragment, FragmentTag
+from services.catalog.hazard.models import HazardBatch, HazardStudy
 from services.catalog.jobs.models import Job
 
 __all__ = [
@@ -16,6 +17,8 @@ __all__ = [
     "Ensemble",
     "Fragment",
     "FragmentTag",
+    "HazardBatch",
+    "HazardStudy",
     "Job",
     "TrajectoryMember",
 ]

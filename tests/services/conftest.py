@@ -272,6 +272,7 @@ SETTINGS_FOR_TESTS = dict(
     max_upload_bytes=2 * 1024 * 1024,
     max_ensemble_members=500,
     ensemble_batch_size=10,
+    hazard_batch_size=25,
     aero_chunk_directions=100,
 )
 

@@ -33,6 +33,14 @@ class JobContext:
     sessions: sessionmaker[Session]
     blobs: BlobStore
     settings: Settings
+    hazard_study_id: int | None = None
+
+    @property
+    def study(self) -> int:
+        """The hazard study this job works for (a hazard job always has one)."""
+        if self.hazard_study_id is None:
+            raise ValueError(f"job {self.job_id} ({self.kind}) names no hazard study")
+        return self.hazard_study_id
 
     @property
     def database(self) -> int:

@@ -27,6 +27,7 @@ from services.catalog.aero import handlers as aero_handlers
 from services.catalog.blobs.store import BlobStore, make_backend
 from services.catalog.db import configure_engines, session_factory
 from services.catalog.ensembles import handlers as ensemble_handlers
+from services.catalog.hazard import handlers as hazard_handlers
 from services.catalog.jobs import service as jobs
 from services.catalog.jobs.context import JobContext, LeaseLost
 from services.catalog.jobs.models import Job
@@ -50,6 +51,9 @@ HANDLERS: dict[str, Handler] = {
     "ensemble_batch": Handler(ensemble_handlers.run_batch, ensemble_handlers.on_failed),
     "cfd_mesh": Handler(aero_handlers.run_cfd_mesh, aero_handlers.on_failed),
     "cfd_orientation": Handler(aero_handlers.run_cfd_orientation, aero_handlers.on_failed),
+    "hazard_prepare": Handler(hazard_handlers.run_prepare, hazard_handlers.on_failed),
+    "hazard_batch": Handler(hazard_handlers.run_batch, hazard_handlers.on_failed),
+    "hazard_assemble": Handler(hazard_handlers.run_assemble, hazard_handlers.on_failed),
 }
 
 
@@ -137,6 +141,7 @@ def execute_job(job_id: int, settings: Settings | None = None) -> Outcome:
             attempt=attempt,
             aero_database_id=job.aero_database_id,
             ensemble_id=job.ensemble_id,
+            hazard_study_id=job.hazard_study_id,
             sessions=sessions,
             blobs=BlobStore(make_backend(settings.blob_location, settings.s3_endpoint_url)),
             settings=settings,

@@ -9,7 +9,18 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from services.catalog.db import Base, UTCDateTime
 
-JOB_KINDS = ("aero_chunk", "aero_assemble", "ensemble_batch", "cfd_mesh", "cfd_orientation")
+JOB_KINDS = (
+    "aero_chunk",
+    "aero_assemble",
+    "ensemble_batch",
+    "cfd_mesh",
+    "cfd_orientation",
+    "hazard_prepare",
+    "hazard_batch",
+    "hazard_assemble",
+)
+#: the check constraint on ``jobs.kind`` (migration 0006)
+KIND_CHECK = "kind IN ({})".format(", ".join(f"'{k}'" for k in JOB_KINDS))
 JOB_STATUSES = ("queued", "running", "done", "failed")
 
 
@@ -24,10 +35,7 @@ class Job(Base):
     __tablename__ = "jobs"
     __table_args__ = (
         CheckConstraint("status IN ('queued', 'running', 'done', 'failed')", name="status"),
-        CheckConstraint(
-            "kind IN ('aero_chunk', 'aero_assemble', 'ensemble_batch', 'cfd_mesh', 'cfd_orientation')",
-            name="kind",
-        ),
+        CheckConstraint(KIND_CHECK, name="kind"),
         {"sqlite_autoincrement": True},  # ids are never reused (migration 0002)
     )
 
@@ -39,6 +47,9 @@ class Job(Base):
     )
     ensemble_id: Mapped[int | None] = mapped_column(
         ForeignKey("ensembles.id", ondelete="CASCADE"), index=True
+    )
+    hazard_study_id: Mapped[int | None] = mapped_column(
+        ForeignKey("hazard_studies.id", ondelete="CASCADE"), index=True
     )
     payload: Mapped[dict] = mapped_column(JSON, default=dict)
     status: Mapped[str] = mapped_column(String(16), default="queued", index=True)

@@ -46,6 +46,11 @@ QUEUES: dict[str, str] = {
     "cfd_mesh": "aero",
     "cfd_orientation": "aero",
     "ensemble_batch": "trajectories",
+    # a hazard study's tables are built on the aero queue, its flights and their assembly on the
+    # trajectories queue (a study's fan-in job is short beside its batches)
+    "hazard_prepare": "aero",
+    "hazard_batch": "trajectories",
+    "hazard_assemble": "trajectories",
 }
 QUEUE_NAMES = ("aero", "trajectories")
 assert set(QUEUES) == set(JOB_KINDS)
@@ -142,6 +147,7 @@ def enqueue(
     payload: dict,
     aero_database_id: int | None = None,
     ensemble_id: int | None = None,
+    hazard_study_id: int | None = None,
 ) -> tuple[int, bool]:
     """Insert a job unless one with ``input_hash`` exists; returns ``(job_id, created)``.
 
@@ -163,6 +169,7 @@ def enqueue(
             attempts=0,
             aero_database_id=aero_database_id,
             ensemble_id=ensemble_id,
+            hazard_study_id=hazard_study_id,
             submitted_at=_now(session),
         )
         .returning(Job.id)
@@ -180,6 +187,7 @@ def enqueue_many(
     jobs: list[tuple[str, dict]],
     aero_database_id: int | None = None,
     ensemble_id: int | None = None,
+    hazard_study_id: int | None = None,
 ) -> list[int]:
     """:func:`enqueue` of many jobs ``(input_hash, payload)`` in one executemany statement (an
     ensemble's planned batches: ~150 jobs in one round trip instead of two each); returns the ids
@@ -197,6 +205,7 @@ def enqueue_many(
             "attempts": 0,
             "aero_database_id": aero_database_id,
             "ensemble_id": ensemble_id,
+            "hazard_study_id": hazard_study_id,
             "submitted_at": now,
         }
         for h, payload in jobs

@@ -1,0 +1,237 @@
+"""Hazard studies through HTTP (issue 24) on the embedded runner (spawned worker processes, real
+PostgreSQL): the study assembled from batches equals ``fragmodel hazard``'s for the same
+description and seed; extended from n to 4n it equals a fresh 4n study; bad input is refused
+naming the key; the files are the library's files."""
+
+from __future__ import annotations
+
+import copy
+import io
+
+import pytest
+from sqlalchemy import func, select
+
+from fragmodel.hazard.config import parse_hazard
+from fragmodel.hazard.run import run_hazard
+from tests.hazard.test_run import CYL
+from tests.services.conftest import wait_for
+
+pytestmark = pytest.mark.filterwarnings("ignore::fragmodel.aero.table.MachClampWarning")
+
+
+def _tree(n: int, seed: int, **over) -> dict:
+    t = copy.deepcopy(CYL)
+    t["ensemble"] = {"n": n, "seed": seed}
+    t.update(over)
+    return t
+
+
+def _comparable(summary: dict) -> dict:
+    """hazard.json without what differs between any two runs of one description: the wall times,
+    the TOML file's name (none through the API) and the list of files written."""
+    s = dict(summary)
+    for key in ("timing_s", "study_file", "outputs"):
+        s.pop(key, None)
+    return s
+
+
+def _library_json(tree, tmp_path) -> dict:
+    import json
+
+    from fragmodel.hazard.output import write_hazard_outputs
+
+    result = run_hazard(parse_hazard(tree), progress=False, workers=1)
+    files = write_hazard_outputs(result, tmp_path / "local", figures=False, report=False)
+    return json.loads(files["json"].read_text())
+
+
+def _done(client, tree, timeout_s=240.0) -> dict:
+    r = client.post("/hazard-studies", json=tree)
+    assert r.status_code in (200, 202), r.text
+    body = wait_for(client, r.json()["url"], timeout_s=timeout_s)
+    assert body["status"] == "done", body
+    return body
+
+
+def _members(client, study) -> object:
+    import pyarrow.parquet as pq
+
+    r = client.get(f"{study['url']}/members?format=parquet")
+    assert r.status_code == 200, r.text
+    return pq.read_table(io.BytesIO(r.content))
+
+
+@pytest.fixture(scope="module")
+def study(client):
+    return _done(client, _tree(120, 5))
+
+
+def test_the_catalogue_study_is_the_library_study(client, study, settings, tmp_path):
+    summary = client.get(study["summary_url"]).json()
+    local = _library_json(_tree(120, 5), tmp_path)
+    assert _comparable(summary) == _comparable(local)
+    assert study["n_done"] == 120 and study["progress"] == 1.0 and study["summary_n"] == 120
+    assert study["hfd_m"] == summary["hfd_m"]["value"]
+    # five batches of 25 members (FRAGCAT_HAZARD_BATCH_SIZE), each stored once
+    from services.catalog.db import session_scope
+    from services.catalog.hazard.models import HazardBatch
+    from services.catalog.jobs.models import Job
+
+    with session_scope(settings.database_url_value) as s:
+        ranges = s.execute(
+            select(HazardBatch.start, HazardBatch.stop)
+            .where(HazardBatch.study_id == study["id"])
+            .order_by(HazardBatch.start)
+        ).all()
+        kinds = dict(
+            s.execute(
+                select(Job.kind, func.count()).where(Job.hazard_study_id == study["id"]).group_by(Job.kind)
+            ).all()
+        )
+    assert [tuple(r) for r in ranges] == [(s, s + 25) for s in range(0, 100, 25)] + [(100, 120)]
+    assert kinds == {"hazard_prepare": 1, "hazard_batch": 5, "hazard_assemble": 1}
+
+
+def test_the_files_are_the_library_files(client, study, tmp_path):
+    import xarray as xr
+
+    assert {"hazard.json", "hazard.nc", "members.parquet", "crossings.parquet", "report.html"} <= set(
+        study["files"]
+    )
+    assert study["figures"] and all(f.startswith("fig_") for f in study["figures"])
+    nc = client.get(study["map_url"])
+    assert nc.status_code == 200 and nc.headers["content-type"] == "application/x-netcdf"
+    (tmp_path / "m.nc").write_bytes(nc.content)
+    with xr.open_dataset(tmp_path / "m.nc", engine="h5netcdf") as ds:
+        assert (
+            ds["hazardous_inflight_density_m2"].attrs["units"] == "m-2"
+            or "units" in ds["hazardous_inflight_density_m2"].attrs
+        )
+        assert ds.sizes["azimuth_deg"] == CYL["grid"]["sectors"]
+    png = client.get(f"{study['url']}/figures/{study['figures'][0]}.png")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    members = _members(client, study)
+    assert members.num_rows == 120 and members.column("member").to_pylist() == list(range(120))
+    csv = client.get(f"{study['url']}/members?format=csv")
+    assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+    lines = csv.text.strip().splitlines()
+    assert len(lines) == 121 and lines[0].split(",")[0].strip('"') == "member"
+    assert client.get(f"{study['url']}/figures/nope.png").status_code == 404
+    assert client.get(f"{study['url']}/files/..%2Fetc").status_code in (404, 422)
+
+
+def test_resubmission_finds_the_same_study(client, study):
+    r = client.post("/hazard-studies", json=_tree(120, 5))
+    assert r.status_code == 200 and r.json()["id"] == study["id"]
+    listed = client.get("/hazard-studies?status=done").json()
+    assert study["id"] in [s["id"] for s in listed["data"]]
+
+
+def test_extended_from_n_to_4n_equals_a_fresh_4n_study(client):
+    small = _done(client, _tree(30, 9))
+    first = client.get(small["summary_url"]).json()
+    r = client.post(f"{small['url']}/extend", json={"additional": 90})
+    assert r.status_code == 202, r.text
+    assert r.json()["n_requested"] == 120
+    # the summary of 30 stays readable while the study grows
+    assert client.get(small["summary_url"]).json()["n_members"] == 30
+    extended = wait_for(client, small["url"], timeout_s=240.0)
+    assert extended["status"] == "done" and extended["summary_n"] == 120
+    fresh = _done(client, _tree(120, 9))
+    assert fresh["id"] != extended["id"]
+    a, b = client.get(extended["summary_url"]).json(), client.get(fresh["summary_url"]).json()
+    assert _comparable(a) == _comparable(b)
+    assert a["n_members"] == 120 and first["n_members"] == 30
+    ma, mb = _members(client, extended), _members(client, fresh)
+    assert ma.equals(mb)
+
+
+def test_a_catalogue_fragment_flies_as_its_bundled_shape(client):
+    """The example mesh uploaded as a fragment, flown as a catalogue shape (its table built on the
+    aero queue from [aero]), gives the study of the bundled example shape, number for number."""
+    from fragmodel.geometry import example_fragment_path
+    from fragmodel.geometry.fragment import EXAMPLE_FRAGMENT_LENGTH_UNIT
+
+    with open(example_fragment_path(), "rb") as f:
+        r = client.post(
+            "/fragments",
+            files={"mesh": ("example.stl", f.read(), "model/stl")},
+            data={
+                "length_unit": EXAMPLE_FRAGMENT_LENGTH_UNIT,
+                "density_kg_m3": "7800",
+                "name": "hazard-example",
+            },
+        )
+    assert r.status_code in (200, 201), r.text
+    frag = r.json()
+    bundled = _done(client, _tree(60, 21, shapes=[{"kind": "example", "name": "example"}]))
+    stored = _done(
+        client,
+        _tree(60, 21, shapes=[{"kind": "catalogue", "fragment_id": frag["id"], "name": "example"}]),
+    )
+    a, b = client.get(bundled["summary_url"]).json(), client.get(stored["summary_url"]).json()
+    for key in ("hfd_m", "p_hit_range_m", "furthest_hazardous_m", "convergence", "flights"):
+        assert a[key] == b[key], key
+    assert b["shapes"][0]["fragment_id"] == frag["id"] and b["shapes"][0]["kind"] == "catalogue"
+    assert stored["shapes"][0]["mass_kg"] == pytest.approx(bundled["shapes"][0]["mass_kg"], rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("change", "status", "field"),
+    [
+        (lambda t: t["source"].update(wall_thickness_m=-0.01), 422, "source.wall_thickness_m"),
+        (lambda t: t["source"].update(wall_thickness_m="0.01"), 422, "wall_thickness_m"),
+        (lambda t: t["source"].update(colour="red"), 422, "colour"),
+        (
+            lambda t: t.update(shapes=[{"kind": "mesh", "mesh": "/etc/passwd", "length_unit": "m"}]),
+            422,
+            "shapes[0].mesh",
+        ),
+        (lambda t: t.update(shapes=[{"kind": "example", "table": "/tmp/t.npz"}]), 422, "shapes[0].table"),
+        (lambda t: t.update(source={"kind": "zones", "csv": "zones.csv"}), 422, "source.csv"),
+        (lambda t: t.update(ensemble={"n": 10**7}), 422, "ensemble.n"),
+        (lambda t: t.update(shapes=[{"kind": "catalogue", "fragment_id": 99999}]), 404, None),
+        (lambda t: t["grid"].update(growth=0.0), 422, "grid.growth"),
+    ],
+)
+def test_bad_input_is_refused_naming_the_key(client, change, status, field):
+    tree = _tree(10, 1)
+    change(tree)
+    before = client.get("/hazard-studies").json()["count"]
+    r = client.post("/hazard-studies", json=tree)
+    assert r.status_code == status, r.text
+    if field is not None:
+        assert field in r.text, r.text
+    assert client.get("/hazard-studies").json()["count"] == before  # nothing half-written
+
+
+def test_unknown_and_unfinished_studies(client, settings):
+    assert client.get("/hazard-studies/999999").status_code == 404
+    assert client.get("/hazard-studies/999999/summary").status_code == 404
+    r = client.post("/hazard-studies", json=_tree(400, 31))
+    assert r.status_code == 202
+    study = r.json()
+    early = client.get(study["summary_url"])
+    assert early.status_code == 409 and "members" in early.json()["error"]["message"], early.text
+    assert client.get(study["map_url"]).status_code == 409
+    assert client.post(f"{study['url']}/extend", json={"additional": 0}).status_code == 422
+    assert client.delete(study["url"]).status_code == 204
+    assert client.get(study["url"]).status_code == 404
+    from services.catalog.db import session_scope
+    from services.catalog.hazard.models import HazardBatch
+    from services.catalog.jobs.models import Job
+
+    with session_scope(settings.database_url_value) as s:
+        assert s.scalar(select(func.count()).select_from(Job).where(Job.hazard_study_id == study["id"])) == 0
+        assert (
+            s.scalar(select(func.count()).select_from(HazardBatch).where(HazardBatch.study_id == study["id"]))
+            == 0
+        )
+
+
+def test_openapi_types_the_body(client):
+    doc = client.get("/openapi.json").json()
+    schemas = doc["components"]["schemas"]
+    assert "HazardStudyCreate" in schemas and "SourceSection" in schemas
+    assert schemas["SourceSection"]["properties"]["wall_thickness_m"]["anyOf"][0]["type"] == "number"
+    assert "/hazard-studies/{study_id}/extend" in doc["paths"]
