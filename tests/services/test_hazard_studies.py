@@ -11,8 +11,7 @@ import io
 import pytest
 from sqlalchemy import func, select
 
-from fragmodel.hazard.config import parse_hazard
-from fragmodel.hazard.run import run_hazard
+from tests.hazard.helpers import comparable, library_json
 from tests.hazard.test_run import CYL
 from tests.services.conftest import wait_for
 
@@ -24,25 +23,6 @@ def _tree(n: int, seed: int, **over) -> dict:
     t["ensemble"] = {"n": n, "seed": seed}
     t.update(over)
     return t
-
-
-def _comparable(summary: dict) -> dict:
-    """hazard.json without what differs between any two runs of one description: the wall times,
-    the TOML file's name (none through the API) and the list of files written."""
-    s = dict(summary)
-    for key in ("timing_s", "study_file", "outputs"):
-        s.pop(key, None)
-    return s
-
-
-def _library_json(tree, tmp_path) -> dict:
-    import json
-
-    from fragmodel.hazard.output import write_hazard_outputs
-
-    result = run_hazard(parse_hazard(tree), progress=False, workers=1)
-    files = write_hazard_outputs(result, tmp_path / "local", figures=False, report=False)
-    return json.loads(files["json"].read_text())
 
 
 def _done(client, tree, timeout_s=240.0) -> dict:
@@ -68,8 +48,8 @@ def study(client):
 
 def test_the_catalogue_study_is_the_library_study(client, study, settings, tmp_path):
     summary = client.get(study["summary_url"]).json()
-    local = _library_json(_tree(120, 5), tmp_path)
-    assert _comparable(summary) == _comparable(local)
+    local = library_json(_tree(120, 5), tmp_path / "local")
+    assert comparable(summary) == comparable(local)
     assert study["n_done"] == 120 and study["progress"] == 1.0 and study["summary_n"] == 120
     assert study["hfd_m"] == summary["hfd_m"]["value"]
     # five batches of 25 members (FRAGCAT_HAZARD_BATCH_SIZE), each stored once
@@ -140,7 +120,7 @@ def test_extended_from_n_to_4n_equals_a_fresh_4n_study(client):
     fresh = _done(client, _tree(120, 9))
     assert fresh["id"] != extended["id"]
     a, b = client.get(extended["summary_url"]).json(), client.get(fresh["summary_url"]).json()
-    assert _comparable(a) == _comparable(b)
+    assert comparable(a) == comparable(b)
     assert a["n_members"] == 120 and first["n_members"] == 30
     ma, mb = _members(client, extended), _members(client, fresh)
     assert ma.equals(mb)
