@@ -251,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     from services.api import batch, query
 
     batch.add_parsers(sub)  # submit, status, fetch (a campaign manifest)
+    from services.api import hazard_cli
+
+    hazard_cli.add_parsers(sub)  # hazard submit, status, extend, fetch
     q = sub.add_parser("query", help="query the catalogue (filters, sort, CSV/Parquet/JSON, figures)")
     query.add_arguments(q)
     q.set_defaults(func=query.cmd_query)

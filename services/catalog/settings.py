@@ -64,8 +64,8 @@ class Settings(BaseSettings):
     ensemble_job_max_members : largest ensemble job when sized from cost
     max_hazard_members : largest simulated-fragment count (and count after ``extend``) of one
         hazard study (default 1,000,000)
-    hazard_batch_size : members per hazard-study batch job (default 500: about 2-5 s of flights
-        on one core for the example cylinder, whose members average ~5 ms)
+    hazard_batch_size : members per hazard-study batch job (default 1000: ~10 s of flights on one
+        core for the example cylinder, whose members average ~10 ms of one core)
     aero_chunk_directions : flow directions per aero-table job (one Mach number per job)
     max_table_points : largest computed table, in grid directions x Mach numbers (a 1-degree grid
         is 65,160 directions; the default 2,000,000 is ~30 Mach numbers at 1 degree, ~100 MB of
@@ -105,7 +105,7 @@ class Settings(BaseSettings):
     ensemble_job_target_s: float = Field(default=2.0, gt=0)
     ensemble_job_max_members: int = Field(default=20_000, ge=1)
     max_hazard_members: int = Field(default=1_000_000, ge=1)
-    hazard_batch_size: int = Field(default=500, ge=1)
+    hazard_batch_size: int = Field(default=1000, ge=1)
     aero_chunk_directions: int = Field(default=2048, ge=1)
     max_table_points: int = Field(default=2_000_000, ge=1)
     production: bool = False

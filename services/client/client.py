@@ -49,6 +49,7 @@ from services.api.ensembles.schemas import (
     MembersPublic,
 )
 from services.api.fragments.schemas import FragmentCreate, FragmentPublic, FragmentsPublic
+from services.api.hazard.schemas import HazardStudiesPublic, HazardStudyPublic
 from services.client.errors import ApiError, JobFailed, WaitTimeout
 
 log = logging.getLogger("fragcat.client")
@@ -511,6 +512,126 @@ class CatalogueClient:
         return query.catalogue_figures(self, rows, out_dir, range_m=range_m)
 
     # ------------------------------------------------------------------ waiting
+
+    # ------------------------------------------------------------------ hazard studies
+
+    def hazard_tree(
+        self, config: str | Path | dict, *, n: int | None = None, seed: int | None = None
+    ) -> dict:
+        """The ``POST /hazard-studies`` body of a hazard TOML file (or its dict): ``n`` and
+        ``seed`` override ``[ensemble]``; a ``kind = "mesh"`` shape is uploaded as a catalogue
+        fragment (its unit and density as the file says) and flown as ``kind = "catalogue"``."""
+        import copy
+
+        if isinstance(config, str | Path):
+            from fragmodel.tomlfile import read_toml_file
+
+            path = Path(config)
+            tree = read_toml_file(path, "hazard study")
+            base = path.parent
+        else:
+            tree, base = copy.deepcopy(dict(config)), Path(".")
+        if n is not None or seed is not None:
+            ens = dict(tree.get("ensemble") or {})
+            ens.update(_drop_none({"n": n, "seed": seed}))
+            tree["ensemble"] = ens
+        shapes = tree.get("shapes")
+        for i, sh in enumerate(shapes if isinstance(shapes, list) else []):
+            if isinstance(sh, dict) and sh.get("kind") == "mesh" and isinstance(sh.get("mesh"), str):
+                mesh = Path(sh["mesh"]).expanduser()
+                mesh = mesh if mesh.is_absolute() else base / mesh
+                frag = self.create_fragment_from_mesh(
+                    mesh, length_unit=str(sh.get("length_unit") or ""),
+                    density_kg_m3=float(sh.get("density_kg_m3", 7800.0)), name=sh.get("name") or mesh.stem,
+                )
+                keep = {k: sh[k] for k in ("fraction", "name") if k in sh}
+                shapes[i] = {"kind": "catalogue", "fragment_id": frag.id, "name": mesh.stem, **keep}
+        return tree
+
+    def create_hazard_study(
+        self, config: str | Path | dict, *, n: int | None = None, seed: int | None = None
+    ) -> HazardStudyPublic:
+        """Request a hazard study (202; 200 with the existing one for a repeat): a hazard TOML
+        file's path or its tree (:meth:`hazard_tree`). The server decodes it with the library's
+        codec; a bad key is an :class:`InvalidError` naming its path (``source.wall_thickness_m``)."""
+        tree = self.hazard_tree(config, n=n, seed=seed)
+        r = self.request("POST", "/hazard-studies", idempotent=True, json=tree)
+        return HazardStudyPublic.model_validate(r.json())
+
+    def get_hazard_study(self, study_id: int) -> HazardStudyPublic:
+        return HazardStudyPublic.model_validate(self._get(f"/hazard-studies/{int(study_id)}"))
+
+    def list_hazard_studies(
+        self, *, status: str | None = None, offset: int = 0, limit: int = 50
+    ) -> HazardStudiesPublic:
+        return HazardStudiesPublic.model_validate(
+            self._get("/hazard-studies", status=status, offset=offset, limit=limit)
+        )
+
+    def extend_hazard_study(self, study_id: int, additional: int) -> HazardStudyPublic:
+        """Fly members N..N+K-1 more. Not retried: a repeat would add K more."""
+        r = self.request(
+            "POST", f"/hazard-studies/{int(study_id)}/extend", json={"additional": int(additional)}
+        )
+        return HazardStudyPublic.model_validate(r.json())
+
+    def delete_hazard_study(self, study_id: int) -> None:
+        self.request("DELETE", f"/hazard-studies/{int(study_id)}")
+
+    def wait_hazard_study(
+        self,
+        study: HazardStudyPublic | int,
+        *,
+        timeout_s: float = 3600.0,
+        poll_s: float = 1.0,
+        progress: bool | None = None,
+    ) -> HazardStudyPublic:
+        """Poll until the study is ``done`` (returned) or ``failed`` (:class:`JobFailed`)."""
+        sid = study if isinstance(study, int) else study.id
+        return self._wait(
+            lambda: self.get_hazard_study(sid),
+            what=f"hazard study {sid}",
+            ok="done",
+            fraction=lambda s: s.progress,
+            timeout_s=timeout_s,
+            poll_s=poll_s,
+            progress=progress,
+        )
+
+    def hazard_summary(self, study_id: int) -> dict:
+        """hazard.json of the study (``hfd_m.value``, ``hfd_m.ci95``, ``tp12.hfd_m``, ...)."""
+        return self._get(f"/hazard-studies/{int(study_id)}/summary")
+
+    def hazard_file(self, study_id: int, name: str) -> bytes:
+        """One of the study's files by name (``hazard.json``, ``hazard.nc``, ``members.parquet``,
+        ``crossings.parquet``, ``report.html``, ``fig_*.png``)."""
+        return self.request("GET", f"/hazard-studies/{int(study_id)}/files/{name}").content
+
+    def hazard_map(self, study_id: int):
+        """hazard.nc: an ``xarray.Dataset`` (loaded into memory) when xarray is installed, else
+        the netCDF bytes."""
+        data = self.request("GET", f"/hazard-studies/{int(study_id)}/map.nc").content
+        try:
+            import xarray as xr
+        except ImportError:
+            return data
+        with xr.open_dataset(io.BytesIO(data), engine="h5netcdf") as ds:
+            return ds.load()
+
+    def fetch_hazard_study(self, study_id: int, out_dir: str | Path) -> dict[str, Path]:
+        """Write every file of the study into ``out_dir`` (the files of ``fragmodel hazard``);
+        returns name -> path."""
+        study = self.get_hazard_study(study_id)
+        if not study.files:
+            self.hazard_summary(study.id)  # the server's 409 says why (members flown so far)
+            raise ApiError(409, "conflict", f"hazard study {study.id} has no files yet")
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        for name in study.files:
+            paths[name] = out / name
+            paths[name].write_bytes(self.hazard_file(study.id, name))
+        return paths
 
     def _wait(self, fetch, *, what, ok, fraction, timeout_s, poll_s, progress):
         show = self.progress if progress is None else progress

@@ -26,6 +26,7 @@ GENERATOR_CONFIG = """\
 content_type_overrides:
   image/png: application/octet-stream
   application/vnd.apache.parquet: application/octet-stream
+  application/x-netcdf: application/octet-stream
 """
 
 WORKFLOW = textwrap.dedent(
@@ -93,6 +94,29 @@ WORKFLOW = textwrap.dedent(
     out["png_bytes"] = len(data)
     missing = get_figure.sync_detailed(ens.id, "no_such_figure", client=c)
     out["missing_figure"] = [missing.status_code.value, missing.parsed.error.code]
+
+    # a hazard study (issue 24): the isotropic validation source, typed sections, read back
+    from fragment_trajectory_catalogue_client.api.hazard import (
+        create_hazard_study, get_hazard_map, get_hazard_study, get_hazard_summary)
+    from fragment_trajectory_catalogue_client.models import HazardStudyCreate
+    hz = HazardStudyCreate.from_dict({
+        "source": {"kind": "isotropic", "n_fragments": 5000.0, "mass_kg": 0.01, "speed_m_s": 1000.0},
+        "aero": {"kind": "none"},
+        "flight": {"gravity": False, "ground": False, "step": "fixed", "dt_s": 2e-3},
+        "ensemble": {"n": 400, "seed": 3}, "grid": {"r_min_m": 20.0, "r_max_m": 400.0, "sectors": 4},
+        "output": {"bootstrap": 20}})
+    out["hazard_types"] = [type(hz.source).__name__, type(hz.grid).__name__]
+    study = create_hazard_study.sync(client=c, body=hz)
+    t0 = time.monotonic()
+    while study.status not in ("done", "failed") and time.monotonic() - t0 < 180:
+        time.sleep(0.5)
+        study = get_hazard_study.sync(study.id, client=c)
+    out["hazard_status"], out["hazard_n_done"] = study.status, study.n_done
+    summary = get_hazard_summary.sync(study.id, client=c)
+    out["hazard_hfd_m"] = summary.hfd_m.to_dict()["value"]
+    out["hazard_n_fragments"] = summary.source.to_dict()["n_fragments"]
+    nc = get_hazard_map.sync(study.id, client=c)
+    out["hazard_nc_signature"] = nc.payload.read()[:8].hex()
     print(json.dumps(out))
     """
 )
@@ -183,3 +207,10 @@ def test_generated_client_builds_installs_and_works(server, tmp_path):
     assert not any(t.endswith("AdditionalProperties") or t == "dict" for t in out["tree_types"]), out
     assert out["png_signature"] == "89504e470d0a1a0a" and out["png_bytes"] > 5000, out
     assert out["missing_figure"] == [404, "not_found"], out
+    assert out["hazard_types"] == ["HazardSource", "HazardGrid"], out
+    assert out["hazard_status"] == "done" and out["hazard_n_done"] == 400, out
+    # the isotropic source's exact distance: sqrt(N0 / (4 pi q)), q = 1 / 55.742 m^2 -> 149 m;
+    # within the grid's 10 % ring width
+    assert out["hazard_n_fragments"] == 5000.0, out
+    assert abs(out["hazard_hfd_m"] / (5000.0 * 55.742 / (4 * 3.141592653589793)) ** 0.5 - 1) < 0.1, out
+    assert out["hazard_nc_signature"] == "894844460d0a1a0a", out  # HDF5 (netCDF-4)

@@ -212,6 +212,6 @@ def test_unknown_and_unfinished_studies(client, settings):
 def test_openapi_types_the_body(client):
     doc = client.get("/openapi.json").json()
     schemas = doc["components"]["schemas"]
-    assert "HazardStudyCreate" in schemas and "SourceSection" in schemas
-    assert schemas["SourceSection"]["properties"]["wall_thickness_m"]["anyOf"][0]["type"] == "number"
+    assert "HazardStudyCreate" in schemas and "HazardSource" in schemas
+    assert schemas["HazardSource"]["properties"]["wall_thickness_m"]["anyOf"][0]["type"] == "number"
     assert "/hazard-studies/{study_id}/extend" in doc["paths"]

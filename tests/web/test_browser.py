@@ -262,3 +262,45 @@ def test_browse_filter_open_and_watch_progress(server, driver, tmp_path):
         del plate
     errors = [e for e in _console_errors(driver) if "/ui/fragments/999999" not in e]
     assert not errors, errors
+
+
+def test_hazard_study_page_shows_the_map(server, driver, tmp_path):
+    """Issue 24: a hazard study submitted through the client, listed on the front page; its page
+    shows the status while it runs, then the polar map (loaded), the distances with their
+    intervals, the baselines and the downloads; no console error."""
+    import copy
+
+    from selenium.webdriver.common.by import By
+
+    from services.client import CatalogueClient
+    from tests.hazard.test_run import CYL
+
+    shots = Path(os.environ.get("FRAGCAT_SCREENSHOT_DIR") or tmp_path)
+    shots.mkdir(parents=True, exist_ok=True)
+    tree = copy.deepcopy(CYL)
+    tree["ensemble"] = {"n": 80, "seed": 3}
+    driver.get_log("browser")  # start from an empty console
+    with CatalogueClient(server.url, server.key, progress=False) as cat:
+        study = cat.create_hazard_study(tree)
+        driver.get(server.url + f"/ui/hazard-studies/{study.id}")
+        status = driver.find_element(By.ID, "hazard-status").text
+        assert status in ("queued", "running", "done"), status
+        done = cat.wait_hazard_study(study, timeout_s=300)
+        summary = cat.hazard_summary(done.id)
+    driver.get(server.url + "/ui")
+    link = driver.find_element(By.CSS_SELECTOR, f"#hazard-studies a[href='/ui/hazard-studies/{done.id}']")
+    link.click()
+    _wait(lambda: driver.find_elements(By.ID, "hazard-map"), "the hazard map on the study page")
+    assert driver.find_element(By.ID, "hazard-status").text == "done"
+    _scroll_all_images_into_view(driver)
+    _wait(lambda: not _images_loaded(driver), "every figure to load")
+    hazard_map = driver.find_element(By.ID, "hazard-map")
+    assert driver.execute_script("return arguments[0].naturalWidth", hazard_map) > 300
+    table = driver.find_element(By.ID, "hazard-distances").text
+    assert "hazardous fragment distance" in table and "TP-12" in table and "policy" in table
+    assert f"{summary['hfd_m']['value']:.4g}" in table, table
+    links = driver.find_elements(By.CSS_SELECTOR, "#hazard-downloads a")
+    downloads = [a.get_attribute("href") for a in links]
+    assert any(h.endswith("/map.nc") for h in downloads) and any("format=csv" in h for h in downloads)
+    driver.save_screenshot(str(shots / "hazard-study.png"))
+    assert not _console_errors(driver), _console_errors(driver)

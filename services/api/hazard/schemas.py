@@ -21,7 +21,7 @@ Vec3 = Annotated[list[Num], Field(min_length=3, max_length=3)]
 Pair = Annotated[list[Num], Field(min_length=2, max_length=2)]
 
 
-class SourceSection(BaseModel):
+class HazardSource(BaseModel):
     """``[source]``: the item that detonates (SI; the keys that apply depend on ``kind``)."""
 
     model_config = _FORBID
@@ -59,7 +59,7 @@ class SourceSection(BaseModel):
     speed_m_s: Num | None = Field(None, description="isotropic: launch speed, m/s")
 
 
-class ShapeSection(BaseModel):
+class HazardShape(BaseModel):
     """``[[shapes]]``: a fragment shape and its share of the members."""
 
     model_config = _FORBID
@@ -84,7 +84,7 @@ class ShapeSection(BaseModel):
     )
 
 
-class AeroSection(BaseModel):
+class HazardAero(BaseModel):
     """``[aero]``: how the shapes' loads are modelled."""
 
     model_config = _FORBID
@@ -95,7 +95,7 @@ class AeroSection(BaseModel):
     cd: Num | None = Field(None, description="constant_drag: drag coefficient on the presented area S/4")
 
 
-class FlightSection(BaseModel):
+class HazardFlight(BaseModel):
     """``[flight]``: the 6DOF flights."""
 
     model_config = _FORBID
@@ -113,7 +113,7 @@ class FlightSection(BaseModel):
     )
 
 
-class EnsembleSection(BaseModel):
+class HazardEnsemble(BaseModel):
     """``[ensemble]``: simulated fragments (members) and the root seed."""
 
     model_config = _FORBID
@@ -121,7 +121,7 @@ class EnsembleSection(BaseModel):
     seed: Int | None = Field(None, description="root seed (1)")
 
 
-class GridSection(BaseModel):
+class HazardGrid(BaseModel):
     """``[grid]``: the polar grid of the densities."""
 
     model_config = _FORBID
@@ -134,7 +134,7 @@ class GridSection(BaseModel):
     )
 
 
-class CriteriaSection(BaseModel):
+class HazardCriteria(BaseModel):
     """``[criteria]``: what is hazardous."""
 
     model_config = _FORBID
@@ -147,7 +147,7 @@ class CriteriaSection(BaseModel):
     p_hit: Num | None = Field(None, description="the P(hit) whose range is reported (0.01)")
 
 
-class OutputSection(BaseModel):
+class HazardOutput(BaseModel):
     model_config = _FORBID
     bootstrap: Int | None = Field(None, description="resamples for the 95 % intervals (200; 0 = none)")
 
@@ -156,14 +156,14 @@ class HazardStudyCreate(BaseModel):
     """A hazard study: the sections of the ``fragmodel hazard`` TOML file, as JSON."""
 
     model_config = _FORBID
-    source: SourceSection
-    shapes: list[ShapeSection] | None = Field(None, description="default: one example shape")
-    aero: AeroSection | None = None
-    flight: FlightSection | None = None
-    ensemble: EnsembleSection | None = None
-    grid: GridSection | None = None
-    criteria: CriteriaSection | None = None
-    output: OutputSection | None = None
+    source: HazardSource
+    shapes: list[HazardShape] | None = Field(None, description="default: one example shape")
+    aero: HazardAero | None = None
+    flight: HazardFlight | None = None
+    ensemble: HazardEnsemble | None = None
+    grid: HazardGrid | None = None
+    criteria: HazardCriteria | None = None
+    output: HazardOutput | None = None
 
     def tree(self) -> dict:
         """The TOML tree the codec decodes (keys not given are left out: the codec's defaults)."""

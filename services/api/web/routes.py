@@ -188,8 +188,16 @@ def fragment_list(
             }
         )
     pages = max(1, math.ceil(count / PAGE))
+    from services.api.hazard.schemas import HazardStudyPublic
+    from services.catalog.hazard import service as hazard
+
+    studies, n_studies = hazard.list_studies(
+        session=session, status=None, offset=0, limit=20, newest_first=True
+    )
     return _render(
         "list.html",
+        hazard_studies=[HazardStudyPublic.of(h) for h in studies],
+        n_hazard_studies=n_studies,
         items=items,
         count=count,
         errors=errors,
@@ -201,6 +209,47 @@ def fragment_list(
         pages=pages,
         prev_href=link(page=page - 1) if page > 1 else None,
         next_href=link(page=page + 1) if page < pages else None,
+    )
+
+
+@router.get("/hazard-studies/{study_id}", response_class=HTMLResponse)
+def hazard_page(study_id: Id, session: SessionDep, _read: ReadAccess) -> HTMLResponse:
+    """A hazard study: status, the polar map and the other figures, the distances with their
+    intervals beside TP-12's and the policy distance, the warnings, the downloads."""
+    from services.api.hazard.schemas import HazardStudyPublic
+    from services.catalog.hazard import service as hazard
+
+    try:
+        row = hazard.get_study(session=session, study_id=study_id)
+    except CatalogError as exc:
+        return _render("error.html", status=404, title="Hazard study not found", message=exc.message)
+    pub = HazardStudyPublic.of(row)
+    summary = row.summary or None
+    rows, baselines, by_sector = [], [], []
+    if summary:
+        fh = summary.get("furthest_hazardous_m") or {}
+        rows = [
+            ("hazardous fragment distance (HFD, in flight)", summary.get("hfd_m")),
+            (f"range where P(hit) falls to {summary['config']['criteria']['p_hit']:g}",
+             summary.get("p_hit_range_m")),
+            ("furthest hazardous fragment (crossing)", fh.get("crossing_m")),
+            ("furthest hazardous fragment (landing)", fh.get("landing_m")),
+        ]
+        tp12, policy = summary.get("tp12") or {}, summary.get("policy") or {}
+        baselines = [
+            ("TP-12 closed form (Zaker 1975)", tp12.get("hfd_m"), tp12.get("note") or tp12.get("branch")),
+            ("policy: DoD / 14 CFR 420 default", policy.get("hfd_m"),
+             policy.get("note") or policy.get("formula")),
+        ]
+        by_sector = (summary.get("hfd_m") or {}).get("by_sector") or []
+    return _render(
+        "hazard.html",
+        s=pub,
+        summary=summary,
+        src=(summary or {}).get("source") or {},
+        rows=rows,
+        baselines=baselines,
+        by_sector=by_sector,
     )
 
 

@@ -251,13 +251,12 @@ def delete_study(*, session: Session, study: HazardStudy) -> None:
 
 
 def list_studies(
-    *, session: Session, status: str | None, offset: int, limit: int
+    *, session: Session, status: str | None, offset: int, limit: int, newest_first: bool = False
 ) -> tuple[list[HazardStudy], int]:
     cond = [] if status is None else [HazardStudy.status == status]
     count = session.scalar(select(func.count()).select_from(HazardStudy).where(*cond))
-    rows = session.scalars(
-        select(HazardStudy).where(*cond).order_by(HazardStudy.id).offset(offset).limit(limit)
-    )
+    order = HazardStudy.id.desc() if newest_first else HazardStudy.id
+    rows = session.scalars(select(HazardStudy).where(*cond).order_by(order).offset(offset).limit(limit))
     return list(rows), int(count or 0)
 
 
