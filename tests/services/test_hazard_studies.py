@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import io
 
+import numpy as np
 import pytest
 from sqlalchemy import func, select
 
@@ -215,3 +216,61 @@ def test_openapi_types_the_body(client):
     assert "HazardStudyCreate" in schemas and "HazardSource" in schemas
     assert schemas["HazardSource"]["properties"]["wall_thickness_m"]["anyOf"][0]["type"] == "number"
     assert "/hazard-studies/{study_id}/extend" in doc["paths"]
+
+
+def test_the_hazard_ranking_across_fragments(client):
+    """GET /catalogue/hazard: per fragment and table, the terminal energy from the table's mean
+    drag, and the range to 78.64 J from the fragment's finished ensemble on the straight-line
+    decay through each member's launch and final speeds."""
+    from fragmodel.hazard.criteria import HAZARDOUS_ENERGY_J
+    from fragmodel.hazard.ranking import terminal_energy_j
+    from tests.services.meshes import box_stl
+
+    r = client.post(
+        "/fragments",
+        files={"mesh": ("rank-box.stl", box_stl((0.02, 0.015, 0.01)), "model/stl")},
+        data={"length_unit": "m", "density_kg_m3": "7800", "name": "rank-box"},
+    )
+    frag = r.json()
+    table = client.post(f"/fragments/{frag['id']}/aero-databases", json={"mach": [3.0], "step_deg": 30.0})
+    assert table.status_code in (200, 202), table.text
+    table = wait_for(client, table.json()["url"])
+    assert table["status"] == "ready", table
+    ens = client.post(
+        "/ensembles",
+        json={
+            "fragment_id": frag["id"],
+            "aero_database_id": table["id"],
+            "n": 20,
+            "seed": 3,
+            "stop": {"horizontal_speed_m_s": 100.0},
+        },
+    )
+    assert ens.status_code == 202, ens.text
+    ens = wait_for(client, ens.json()["url"], timeout_s=300)
+    got = client.get("/catalogue/hazard?limit=1000").json()
+    row = next(x for x in got["data"] if x["aero_database_id"] == table["id"])
+    cda = table["cd_mean"] * table["reference_area_m2"]
+    assert row["terminal_energy_j"] == pytest.approx(
+        float(terminal_energy_j(frag["mass_kg"], cda)), rel=1e-12
+    )
+    assert row["terminal_hazardous"] == (row["terminal_energy_j"] >= HAZARDOUS_ENERGY_J)
+    assert "Mach 3" in row["terminal_note"]  # a supersonic-only table says its drag is not subsonic
+    assert row["range"]["ensemble_id"] == ens["id"] and row["range"]["n_members"] == 20
+    # the members' launch and final speeds through the library's decay law (tested exactly in
+    # tests/hazard/test_ranking.py): the row is that law applied to the stored members
+    from fragmodel.hazard.ranking import range_to_energy_m
+
+    members = client.get(f"/ensembles/{ens['id']}/members?limit=50").json()["data"]
+    m = np.array(
+        [[x["scale"], x["initial_speed_m_s"], x["final_speed_m_s"], x["distance_m"]] for x in members]
+    )
+    r, censored = range_to_energy_m(
+        frag["mass_kg"] * m[:, 0] ** 3, m[:, 1], m[:, 2], m[:, 3], HAZARDOUS_ENERGY_J
+    )
+    assert row["range"]["n_censored"] == int(censored.sum())
+    assert row["range_p50_m"] == pytest.approx(float(np.median(r)), rel=1e-12)
+    assert 0 < row["range_p50_m"] <= ens["distance_max_m"]
+    ordered = [x["terminal_energy_j"] for x in got["data"] if x["terminal_energy_j"] is not None]
+    assert ordered == sorted(ordered, reverse=True)
+    assert client.get("/catalogue/hazard?sort=colour").status_code == 422

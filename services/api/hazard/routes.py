@@ -6,12 +6,15 @@ from __future__ import annotations
 import io
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, BackgroundTasks, Depends, Response
+from fastapi import APIRouter, BackgroundTasks, Depends, Query, Response
 
+from fragmodel.hazard.criteria import HAZARDOUS_ENERGY_J
 from services.api.common import Id, Limit, Offset, queued
 from services.api.deps import BlobsDep, JsonBody, ReadAccess, RunnerDep, SessionDep, SettingsDep, WriteKey
 from services.api.errors import ErrorBody
 from services.api.hazard.schemas import (
+    HazardRankingPublic,
+    HazardRankingRow,
     HazardStudiesPublic,
     HazardStudyCreate,
     HazardStudyExtend,
@@ -19,7 +22,7 @@ from services.api.hazard.schemas import (
     HazardSummary,
 )
 from services.catalog.errors import Invalid
-from services.catalog.hazard import service
+from services.catalog.hazard import ranking, service
 from services.catalog.hazard.models import HazardStudy
 
 router = APIRouter(tags=["hazard"])
@@ -228,3 +231,30 @@ def get_hazard_file(name: str, blobs: BlobsDep, _read: ReadAccess, study: StudyD
         raise Invalid(f"file name {name!r}: a plain file name, one of the study's files", field="name")
     media_type = service.OUTPUT_MEDIA_TYPES.get("." + name.rsplit(".", 1)[-1], "application/octet-stream")
     return _file(blobs, study, name, media_type)
+
+
+@router.get(
+    "/catalogue/hazard",
+    response_model=HazardRankingPublic,
+    tags=["catalogue"],
+    summary="Per fragment and table: terminal speed and energy, and the range at which it falls below "
+    "the hazardous energy (from its latest ensemble), sortable",
+)
+def catalogue_hazard(
+    session: SessionDep,
+    _read: ReadAccess,
+    energy_j: Annotated[
+        float, Query(gt=0, allow_inf_nan=False, description="criterion, J (58 ft lbf = 78.637 J)")
+    ] = HAZARDOUS_ENERGY_J,
+    sort: Annotated[str, Query(max_length=40, description="a column, '-' in front for descending")] = (
+        "-terminal_energy_j"
+    ),
+    offset: Offset = 0,
+    limit: Limit = 50,
+) -> HazardRankingPublic:
+    rows, count = ranking.hazard_ranking(
+        session=session, energy_j=energy_j, sort=sort, offset=offset, limit=limit
+    )
+    return HazardRankingPublic(
+        data=[HazardRankingRow.model_validate(r) for r in rows], count=count, offset=offset, limit=limit
+    )

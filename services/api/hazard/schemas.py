@@ -256,3 +256,36 @@ class HazardSummary(BaseModel):
     tp12: dict[str, Any]
     policy: dict[str, Any]
     warnings: list[str]
+
+
+class HazardRangeBlock(BaseModel):
+    ensemble_id: int = Field(description="the latest finished ensemble flown with the table")
+    n_members: int
+    range_p50_m: float | None = Field(None, description="median over the members, m")
+    range_p95_m: float | None = Field(None, description="95th percentile over the members, m")
+    n_censored: int | None = Field(
+        None, description="members still above the energy where their flight stopped (their range is beyond)"
+    )
+
+
+class HazardRankingRow(BaseModel):
+    fragment_id: int
+    name: str
+    mass_kg: float
+    aero_database_id: int
+    method: str
+    energy_j: float = Field(description="the criterion's energy, J")
+    terminal_speed_m_s: float | None = Field(description="sqrt(2 m g / (rho C_D A)), sea level, m/s")
+    terminal_energy_j: float | None = Field(description="kinetic energy at the terminal speed, J")
+    terminal_hazardous: bool | None = Field(description="terminal_energy_j >= energy_j")
+    terminal_note: str | None
+    range_p50_m: float | None = Field(description="range at which the energy falls to energy_j, median, m")
+    range_p95_m: float | None
+    range: HazardRangeBlock | None = Field(description="null when no finished ensemble used the table")
+
+
+class HazardRankingPublic(BaseModel):
+    data: list[HazardRankingRow]
+    count: int
+    offset: int
+    limit: int
