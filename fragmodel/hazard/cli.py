@@ -26,7 +26,8 @@ Sections of CONFIG.toml (defaults in brackets; all but [source] optional):
                zones: csv = "zones.csv" (relative to the TOML; columns theta1_deg, theta2_deg,
                  count, speed_m_s, mott_mu_kg or masses_kg), axis, height_m, net_explosive_weight_kg
                isotropic (validation): n_fragments, mass_kg, speed_m_s, height_m [0]
-  [[shapes]]   kind = "example" | "chunky" | "plate" | "rod" | "mesh"; fraction [1] (shares,
+  [[shapes]]   kind = "example" | "chunky" | "plate" | "rod" | "mesh" | "catalogue" (fragment_id,
+               aero_database_id: a stored fragment, flown by `fragcat hazard submit`); fraction [1] (shares,
                normalised); seed [0] (synthetic kinds); mesh, length_unit (mesh);
                density_kg_m3 [7800]; table = "T.npz" (else built); name   [one example shape]
   [aero]       kind = "table" | "none" | "constant_drag" ["table"]; mach [0.01, 0.5, 0.8, 1.2, 2, 3,

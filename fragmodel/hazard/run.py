@@ -126,9 +126,9 @@ def shape_model(sh, frag, table, aero_cfg) -> ShapeModel:
         if table is None:
             raise ValueError(f"shape {sh.name!r}: aero.kind = 'table' needs a coefficient table")
         aero = table_for_fragment(table, frag, warn=False)
-    density = float(sh.density_kg_m3)
-    if sh.kind == "catalogue" and frag.density_kg_m3:
-        density = float(frag.density_kg_m3)  # the stored fragment's
+    density: float | None = float(sh.density_kg_m3)
+    if sh.kind == "catalogue":  # the stored fragment's (None for one given by its mass properties)
+        density = float(frag.density_kg_m3) if getattr(frag, "density_kg_m3", None) else None
     info = {"name": sh.name, "kind": sh.kind, "mass_kg": frag.mass.mass_kg,
             "characteristic_length_m": frag.mass.characteristic_length_m,
             "surface_area_m2": frag.mass.surface_area_m2, "density_kg_m3": density,

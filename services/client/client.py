@@ -535,8 +535,8 @@ class CatalogueClient:
             ens = dict(tree.get("ensemble") or {})
             ens.update(_drop_none({"n": n, "seed": seed}))
             tree["ensemble"] = ens
-        shapes = tree.get("shapes")
-        for i, sh in enumerate(shapes if isinstance(shapes, list) else []):
+        shapes: list = tree["shapes"] if isinstance(tree.get("shapes"), list) else []
+        for i, sh in enumerate(shapes):
             if isinstance(sh, dict) and sh.get("kind") == "mesh" and isinstance(sh.get("mesh"), str):
                 mesh = Path(sh["mesh"]).expanduser()
                 mesh = mesh if mesh.is_absolute() else base / mesh

@@ -225,7 +225,9 @@ def hazard_page(study_id: Id, session: SessionDep, _read: ReadAccess) -> HTMLRes
         return _render("error.html", status=404, title="Hazard study not found", message=exc.message)
     pub = HazardStudyPublic.of(row)
     summary = row.summary or None
-    rows, baselines, by_sector = [], [], []
+    rows: list[tuple] = []
+    baselines: list[tuple] = []
+    by_sector: list = []
     if summary:
         fh = summary.get("furthest_hazardous_m") or {}
         rows = [

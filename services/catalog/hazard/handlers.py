@@ -64,7 +64,13 @@ def run_prepare(ctx: JobContext) -> list[int]:
             else:
                 frag = shape_fragment(sh)
                 table = shape_table(sh, frag, config.aero)
-            built.append((sh, frag, table, shape_model(sh, frag, table, config.aero)))
+            model = shape_model(sh, frag, table, config.aero)
+            if sh.kind == "catalogue":  # its density as stored (none for one of mass properties)
+                from services.catalog.fragments import service as fragments
+
+                row = fragments.get_fragment(session=session, fragment_id=sh.fragment_id)
+                model.info["density_kg_m3"] = row.density_kg_m3
+            built.append((sh, frag, table, model))
     wall = time.perf_counter() - t0
     with ctx.sessions.begin() as session:
         shapes = []
