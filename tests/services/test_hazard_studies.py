@@ -108,8 +108,9 @@ def test_resubmission_finds_the_same_study(client, study):
     assert study["id"] in [s["id"] for s in listed["data"]]
 
 
-def test_extended_from_n_to_4n_equals_a_fresh_4n_study(client):
-    small = _done(client, _tree(30, 9))
+def test_extended_from_n_to_4n_equals_a_fresh_4n_study(client, study):
+    """30 members extended by 90 against the module's fresh study of 120 (same seed)."""
+    small = _done(client, _tree(30, 5))
     first = client.get(small["summary_url"]).json()
     r = client.post(f"{small['url']}/extend", json={"additional": 90})
     assert r.status_code == 202, r.text
@@ -118,7 +119,7 @@ def test_extended_from_n_to_4n_equals_a_fresh_4n_study(client):
     assert client.get(small["summary_url"]).json()["n_members"] == 30
     extended = wait_for(client, small["url"], timeout_s=240.0)
     assert extended["status"] == "done" and extended["summary_n"] == 120
-    fresh = _done(client, _tree(120, 9))
+    fresh = study
     assert fresh["id"] != extended["id"]
     a, b = client.get(extended["summary_url"]).json(), client.get(fresh["summary_url"]).json()
     assert comparable(a) == comparable(b)

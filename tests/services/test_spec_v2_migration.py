@@ -65,6 +65,15 @@ def _v2_body(row: dict, fragment_id: int, table_id: int | None) -> dict:
     return out
 
 
+def _hazard_column(url: str, change: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text(f"ALTER TABLE jobs {change}"))
+    engine.dispose()
+
+
 @pytest.fixture(scope="module", params=["postgresql", "sqlite"])
 def migrated(request, tmp_path_factory):
     """A database at revision 0003 holding the fixture's v1 rows (PostgreSQL, and the embedded
@@ -87,6 +96,11 @@ def migrated(request, tmp_path_factory):
     app = None
     try:
         command.upgrade(cfg, PREVIOUS)
+        # Today's app makes the fixture's fragment and table on the old schema: its job rows
+        # map jobs.hazard_study_id (migration 0006), so the column is there for these requests
+        # and dropped again before the upgrade, which adds it for real (a reaper sweep in
+        # between logs a warning and sweeps again).
+        _hazard_column(url, "ADD COLUMN hazard_study_id INTEGER")
         with session_scope(url) as s:
             key = create_key(session=s, name=f"migration-{uuid.uuid4().hex[:6]}")
         settings = Settings(database_url=url, blob_dir=tempfile.mkdtemp(prefix="fragcat-blobs-"),
@@ -122,6 +136,7 @@ def migrated(request, tmp_path_factory):
                 for j in row["batch_jobs"]:
                     s.add(Job(kind="ensemble_batch", input_hash=j["input_hash"], payload=j["payload"],
                               status="done", attempts=1, ensemble_id=e.id))
+        _hazard_column(url, "DROP COLUMN hazard_study_id")
         command.upgrade(cfg, "head")
 
         class M:
