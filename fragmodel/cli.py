@@ -32,6 +32,19 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def no_abbreviations(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Refuse abbreviated long options in ``parser`` and every subcommand parser below it
+    (``allow_abbrev = False``): with abbreviations on, ``aero summary --mach 1`` silently meant
+    ``--mach-index 1`` while ``aero eval --mach`` takes a Mach number (issue 25, item 5). One
+    meaning per option name: an abbreviation is "unrecognized arguments"."""
+    parser.allow_abbrev = False
+    for action in parser._actions:  # argparse keeps the subparsers here (no public accessor)
+        if isinstance(action, argparse._SubParsersAction):
+            for child in set(action.choices.values()):
+                no_abbreviations(child)
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="fragmodel",
@@ -42,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register(sub)
-    return parser
+    return no_abbreviations(parser)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -261,7 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     from services.api.ops_cli import add_ops_commands
 
     add_ops_commands(sub)  # worker, beat, jobs
-    return parser
+    from fragmodel.cli import no_abbreviations
+
+    return no_abbreviations(parser)
 
 
 def main(argv: list[str] | None = None) -> int:
