@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Each module here defines ``register(subparsers)`` adding its subcommands; a subcommand sets
@@ -45,6 +46,18 @@ def no_abbreviations(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
     return parser
 
 
+def reader_gone() -> int:
+    """stdout's reader went away (``... | head``): no traceback. The rest of the output goes to
+    /dev/null, so that the interpreter's last flush is quiet too; the exit status is 141
+    (128 + SIGPIPE), what a shell tool stopped by the broken pipe gives (issue 25, item 9)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no file descriptor behind stdout: nothing left to quieten
+        pass
+    return 141
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="fragmodel",
@@ -65,7 +78,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a broken pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        return reader_gone()
     except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"fragmodel {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -273,7 +273,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a broken pipe shows here, not in the interpreter's exit
+        return status
+    except BrokenPipeError:
+        from fragmodel.cli import reader_gone
+
+        return reader_gone()
     except (UserError, ValueError, FileNotFoundError, PermissionError) as exc:
         print(f"fragcat {args.command}: error: {exc}", file=sys.stderr)
         return 2
