@@ -139,8 +139,10 @@ def run_batch(ctx: JobContext) -> list[int]:
     wall = time.perf_counter() - t0
     data = members.to_npz_bytes()
     with ctx.sessions.begin() as session:
-        study = S.lock(session, ctx.study)
+        # the blob (megabytes) is written before the study's row is locked: batches of one study
+        # serialise only on the counter below, not on each other's file writes
         sha = ctx.blobs.put(session=session, data=data, media_type=S.MEMBERS_MEDIA_TYPE)
+        study = S.lock(session, ctx.study)
         inserted = session.scalar(
             insert_or_skip(session, HazardBatch, index_elements=["study_id", "start"])
             .values(study_id=study.id, start=start, stop=stop, members_sha256=sha, compute_time_s=wall)
