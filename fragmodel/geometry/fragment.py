@@ -18,6 +18,7 @@ import trimesh
 
 from .mass import MassProperties, mass_properties
 from .mesh import load_mesh, validate_mesh
+from .plausibility import MATERIALS
 from .units import to_kg, to_kg_m2
 
 __all__ = [
@@ -30,7 +31,7 @@ __all__ = [
     "STEEL_DENSITY_KG_M3",
 ]
 
-STEEL_DENSITY_KG_M3 = 7800.0
+STEEL_DENSITY_KG_M3 = MATERIALS["steel"]
 #: the bundled STL's coordinates are millimetres
 EXAMPLE_FRAGMENT_LENGTH_UNIT = "mm"
 EXAMPLE_FRAGMENT_DENSITY_KG_M3 = STEEL_DENSITY_KG_M3
