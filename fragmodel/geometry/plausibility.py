@@ -83,7 +83,8 @@ def material_density(material: str | None) -> float | None:
 
 
 def _fmt(x: float) -> str:
-    return f"{x:.3g}"
+    """Three significant digits without needless exponents: 7800, 25000, 0.0001, 4.5e+07."""
+    return f"{float(f'{x:.3g}'):.6g}"
 
 
 def _length_suggestion(length_m: float, length_unit: str | None) -> str:
