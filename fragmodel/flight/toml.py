@@ -83,7 +83,8 @@ FLY_SECTIONS = ("fragment", "aero", "initial", "stop", "environment", "integrato
 AERO_METHODS = ("newtonian", "table", "constant", "none")
 
 _FRAGMENT_KEYS = ("example", "mesh", "length_unit", "density_kg_m3", "name", "mass_kg", "mass_g",
-                  "inertia_kg_m2", "inertia_g_cm2", "characteristic_length_m")
+                  "inertia_kg_m2", "inertia_g_cm2", "characteristic_length_m", "material",
+                  "allow_implausible")
 _AERO_KEYS = {
     "newtonian": ("method", "mach", "step_deg", "symmetry", "options", "rate_damping", "reference_area_m2",
                   "reference_length_m"),
@@ -202,11 +203,16 @@ def parse_fragment_section(section, base_dir: Path | None = None):
     properties ``mass_kg`` / ``mass_g`` with ``inertia_kg_m2`` / ``inertia_g_cm2`` (3x3 tensor
     about the centre of mass in body axes, off-diagonals as tensor entries, eq. 3.12) and an
     optional ``characteristic_length_m``. Optional ``name``.
+
+    A mesh or mass-property fragment outside the plausible ranges of
+    :mod:`fragmodel.geometry.plausibility` (a unit slip, usually) is refused unless
+    ``allow_implausible = true``; ``material`` (a name of its table) checks ``density_kg_m3``.
     """
     from fragmodel.geometry import Fragment, example_fragment
+    from fragmodel.geometry.plausibility import check_fragment
 
     name = "fragment"
-    s = _table(section, name, required=True)
+    s = dict(_table(section, name, required=True))  # a copy: the two checks' keys are popped below
     _check_keys(s, _FRAGMENT_KEYS, name)
     label = s.get("name")
     if label is not None and not isinstance(label, str):
@@ -219,6 +225,12 @@ def parse_fragment_section(section, base_dir: Path | None = None):
                                  "and density_kg_m3), or mass_kg/mass_g with inertia_kg_m2/inertia_g_cm2"
                    + (f" (got {modes})" if modes else ""))
     mode = modes[0]
+    allow = s.pop("allow_implausible", False)
+    if not isinstance(allow, bool):
+        raise _err("[fragment] allow_implausible", f"must be true or false, got {allow!r}")
+    material = s.pop("material", None)
+    if material is not None and (mode != "mesh" or not isinstance(material, str)):
+        raise _err("[fragment] material", "a material name (string) goes with mesh and density_kg_m3 only")
     if mode == "example":
         if s["example"] is not True:
             raise _err("[fragment] example", f"must be true, got {s['example']!r}")
@@ -239,7 +251,11 @@ def parse_fragment_section(section, base_dir: Path | None = None):
         if not isinstance(unit, str):
             raise _err("[fragment] length_unit", f"must be a string such as \"mm\", got {unit!r}")
         density = _number(s, "density_kg_m3", name, positive=True)
-        return _wrap("[fragment] mesh", Fragment.from_mesh_file, path, unit, density, name=label)
+        frag = _wrap("[fragment] mesh", Fragment.from_mesh_file, path, unit, density, name=label)
+        _wrap("[fragment] mesh", check_fragment, mass_kg=frag.mass.mass_kg,
+              characteristic_length_m=frag.mass.characteristic_length_m, density_kg_m3=density,
+              material=material, length_unit=unit, allow_implausible=allow)
+        return frag
     # mass properties
     if "mass_kg" in s and "mass_g" in s:
         raise _err("[fragment]", "give mass_kg or mass_g, not both")
@@ -254,6 +270,7 @@ def parse_fragment_section(section, base_dir: Path | None = None):
     if "length_unit" in s or "density_kg_m3" in s:
         raise _err("[fragment]", "length_unit and density_kg_m3 go with mesh only")
     key = "inertia_kg_m2" if "inertia_kg_m2" in s else "inertia_g_cm2"
+    _wrap("[fragment]", check_fragment, mass_kg=mass, characteristic_length_m=length, allow_implausible=allow)
     return _wrap(f"[fragment] {key}", Fragment.from_mass_properties, mass, inertia,
                  characteristic_length_m=length, name=label or "fragment")
 

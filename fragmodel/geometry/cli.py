@@ -17,6 +17,14 @@ from . import shapes
 from .fragment import Fragment
 from .mass import mass_properties
 from .mesh import SUPPORTED_EXTENSIONS
+from .plausibility import (
+    DENSITY_RANGE_KG_M3,
+    LENGTH_RANGE_M,
+    MASS_RANGE_KG,
+    MATERIAL_TOLERANCE,
+    MATERIALS,
+    check_loaded,
+)
 from .units import LENGTH_UNITS
 
 SHAPE_KINDS = ("sphere", "cube", "box", "cylinder", "plate", "fragment")
@@ -51,6 +59,15 @@ def register(subparsers) -> None:
                    help="uniform density in kg/m^3 (steel: 7800)")
     p.add_argument("--length-unit", required=True, metavar="UNIT",
                    help="unit of the file's coordinates (STL stores none): m, cm, mm or in")
+    p.add_argument("--material", metavar="NAME",
+                   help="named material (" + ", ".join(MATERIALS) + "): --density must lie within "
+                        f"{MATERIAL_TOLERANCE:.0%} of the table's value")
+    p.add_argument("--allow-implausible", action="store_true",
+                   help="accept a fragment outside the plausible ranges (density "
+                        f"{DENSITY_RANGE_KG_M3[0]:g}..{DENSITY_RANGE_KG_M3[1]:g} kg/m^3, mass "
+                        f"{MASS_RANGE_KG[0]:g}..{MASS_RANGE_KG[1]:g} kg, length L "
+                        f"{LENGTH_RANGE_M[0]:g}..{LENGTH_RANGE_M[1]:g} m); without it such a "
+                        "fragment (usually a unit slip) is refused with status 2")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object (SI units) on stdout")
     p.set_defaults(func=_cmd_mass_props)
 
@@ -116,6 +133,8 @@ def _print_table(d: dict, out=None) -> None:
 
 def _cmd_mass_props(args) -> int:
     frag = Fragment.from_mesh_file(args.mesh, args.length_unit, args.density_kg_m3)
+    check_loaded(frag, length_unit=args.length_unit, material=args.material,
+                 allow_implausible=args.allow_implausible)
     d = frag.to_dict()
     d["source"] = str(args.mesh)
     d["length_unit"] = args.length_unit

@@ -25,6 +25,7 @@ __all__ = [
     "LENGTH_RANGE_M",
     "ImplausibleFragment",
     "check_fragment",
+    "check_loaded",
     "material_density",
 ]
 
@@ -156,3 +157,16 @@ def check_fragment(
             problems.append(("mass_kg", f"mass {_fmt(mass_kg)} kg is outside {_fmt(lo)}..{_fmt(hi)} kg"))
     if problems:
         raise ImplausibleFragment(problems)
+
+
+def check_loaded(fragment, *, length_unit: str | None = None, material: str | None = None,
+                 allow_implausible: bool = False) -> None:
+    """:func:`check_fragment` on a :class:`~fragmodel.geometry.Fragment` (its mass, L and density)."""
+    check_fragment(
+        mass_kg=fragment.mass.mass_kg,
+        characteristic_length_m=fragment.mass.characteristic_length_m,
+        density_kg_m3=fragment.density_kg_m3,
+        material=material,
+        length_unit=length_unit,
+        allow_implausible=allow_implausible,
+    )
