@@ -314,7 +314,7 @@ def _parse_source(s: Any, base_dir: Path | None) -> SourceConfig:
 
 
 _SHAPE_KEYS = ("kind", "fraction", "seed", "mesh", "length_unit", "density_kg_m3", "table", "name",
-               "fragment_id", "aero_database_id")
+               "fragment_id", "aero_database_id", "allow_implausible")
 
 
 @dataclass(frozen=True)
@@ -334,6 +334,8 @@ class ShapeConfig:
         its coefficient tables (catalogue; flown by the catalogue's workers, which resolve them;
         without a table id the table is built from [aero] as for a mesh); its density is the
         stored fragment's
+    allow_implausible : bool, accept a density (and a mesh's size and mass) outside the plausible
+        ranges of :mod:`fragmodel.geometry.plausibility` (else refused as a likely unit slip)
     """
 
     kind: str
@@ -346,9 +348,12 @@ class ShapeConfig:
     table: Path | None = None
     fragment_id: int | None = None
     aero_database_id: int | None = None
+    allow_implausible: bool = False
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"kind": self.kind, "name": self.name, "fraction": self.fraction}
+        if self.allow_implausible:  # only when set: the studies stored before it keep their hash
+            d["allow_implausible"] = True
         if self.kind == "catalogue":
             d["fragment_id"] = self.fragment_id
             d["aero_database_id"] = self.aero_database_id
@@ -364,6 +369,7 @@ class ShapeConfig:
 
 
 def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeConfig, ...]:
+    from fragmodel.geometry.plausibility import MATERIALS, check_fragment
     from fragmodel.geometry.units import LENGTH_UNITS
 
     if v is None:
@@ -417,14 +423,19 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
             for key in ("mesh", "length_unit"):
                 if _given(s, key):
                     raise _fail(f"{P}.{key}", f"applies to kind 'mesh' only (kind is {kind!r})")
-        density = _num(s, "density_kg_m3", P, 7800.0, unit="kg/m^3", gt=0)
+        density = _num(s, "density_kg_m3", P, MATERIALS["steel"], unit="kg/m^3", gt=0)
+        allow = _bool(s, "allow_implausible", P, False)
+        try:
+            check_fragment(density_kg_m3=density, allow_implausible=allow)
+        except ValueError as exc:
+            raise _fail(f"{P}.density_kg_m3", str(exc)) from None
         table = None
         if _given(s, "table"):
             if aero_kind != "table":
                 raise _fail(f"{P}.table", f"applies to aero.kind = 'table' only (it is {aero_kind!r})")
             table = _file(s, "table", P, base_dir, "coefficient table")
         name = _str(s, "name", P)
-        raw.append((kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id))
+        raw.append((kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id, allow))
     total = sum(r[2] for r in raw)
     names: list[str] = []
     for i, r in enumerate(raw):
@@ -432,7 +443,7 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
             raise _fail(f"shapes[{i}].name", f"{r[1]!r} is already the name of another shape")
     explicit = {r[1] for r in raw if r[1] is not None}
     out = []
-    for kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id in raw:
+    for kind, name, fraction, seed, mesh, unit, density, table, frag_id, table_id, allow in raw:
         if name is None:
             base = (kind if kind == "example" else mesh.stem if mesh is not None
                     else f"fragment-{frag_id}" if kind == "catalogue" else f"{kind}-{seed}")
@@ -443,7 +454,7 @@ def _parse_shapes(v: Any, base_dir: Path | None, aero_kind: str) -> tuple[ShapeC
                 k += 1
         names.append(name)
         out.append(ShapeConfig(kind, name, fraction / total, seed, mesh, unit, density, table, frag_id,
-                               table_id))
+                               table_id, allow))
     return tuple(out)
 
 

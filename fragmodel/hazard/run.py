@@ -69,6 +69,7 @@ def shape_fragment(sh, *, base_dir=None):
     from pathlib import Path
 
     from fragmodel.geometry import Fragment, example_fragment
+    from fragmodel.geometry.plausibility import check_loaded
     from fragmodel.geometry.shapes import synthetic_fragment
 
     kind = sh.kind
@@ -82,7 +83,12 @@ def shape_fragment(sh, *, base_dir=None):
         path = Path(sh.mesh)
         if base_dir is not None and not path.is_absolute():
             path = Path(base_dir) / path
-        return Fragment.from_mesh_file(path, sh.length_unit, density, name=path.stem)
+        frag = Fragment.from_mesh_file(path, sh.length_unit, density, name=path.stem)
+        try:
+            check_loaded(frag, length_unit=sh.length_unit, allow_implausible=sh.allow_implausible)
+        except ValueError as exc:
+            raise ValueError(f"shape {sh.name!r} ({path.name}): {exc}") from None
+        return frag
     if kind in ("chunky", "plate", "rod"):
         mesh = synthetic_fragment(int(sh.seed), 0.03, kind=kind, density_kg_m3=density)
         return Fragment.from_mesh(mesh, density, name=sh.name)

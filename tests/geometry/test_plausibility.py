@@ -111,3 +111,28 @@ def test_toml_fragment_refuses_a_unit_slip():
     assert "allow_implausible" not in section  # the caller's table is not changed
     with pytest.raises(ValueError, match="allow_implausible: must be true or false"):
         fc.parse_fragment_section({**section, "allow_implausible": "yes"})
+
+
+def test_hazard_shapes_refuse_a_unit_slip(tmp_path):
+    import tomllib
+
+    from fragmodel.hazard.config import parse_hazard
+    from fragmodel.hazard.run import shape_fragment
+    from fragmodel.schema import SchemaError
+
+    example_toml = example_fragment_path().parents[2] / "examples" / "hazard-isotropic.toml"
+    tree = tomllib.loads(example_toml.read_text())
+    with pytest.raises(SchemaError, match=r"g/cm\^3") as info:
+        parse_hazard({**tree, "shapes": [{"kind": "chunky", "density_kg_m3": 7.8}]})
+    assert "shapes[0].density_kg_m3" in str(info.value)
+    slip = {"kind": "chunky", "density_kg_m3": 7.8, "allow_implausible": True}
+    cfg = parse_hazard({**tree, "shapes": [slip]})
+    assert cfg.shapes[0].allow_implausible and cfg.shapes[0].to_dict()["allow_implausible"] is True
+    # a study without the key keeps its description (and so its stored hash)
+    assert "allow_implausible" not in parse_hazard(tree).shapes[0].to_dict()
+    mesh = {"kind": "mesh", "mesh": EXAMPLE, "length_unit": "m"}
+    cfg = parse_hazard({**tree, "shapes": [mesh]})
+    with pytest.raises(ValueError, match="look like mm"):
+        shape_fragment(cfg.shapes[0])
+    cfg = parse_hazard({**tree, "shapes": [{**mesh, "allow_implausible": True}]})
+    assert shape_fragment(cfg.shapes[0]).mass.characteristic_length_m == pytest.approx(44.0, rel=0.01)

@@ -82,6 +82,11 @@ class HazardShape(BaseModel):
     table: str | None = Field(
         None, description="a table file (refused by the catalogue: give aero_database_id)"
     )
+    allow_implausible: bool | None = Field(
+        None,
+        description="accept a density outside 500..25000 kg/m^3 (else refused as a likely unit slip, "
+        "e.g. g/cm^3 given as kg/m^3)",
+    )
 
 
 class HazardAero(BaseModel):
