@@ -10,6 +10,7 @@ import logging
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from starlette.datastructures import MutableHeaders
 
 from services.api import docs_ui, errors, openapi_doc
 from services.api.limits import BodySizeLimit, JsonLimits
@@ -20,6 +21,58 @@ from services.catalog.jobs.runner import JobRunner, make_runner
 from services.catalog.settings import Settings, get_settings
 
 log = logging.getLogger("fragcat.api")
+
+#: The Content-Security-Policy of every response that does not set its own: the web page (/ui)
+#: loads one stylesheet and one script from this server, images from this server (and the
+#: ``data:`` favicon), fetches only this server's JSON API, has no inline script or style, and is
+#: never framed. ``/docs`` sets its own (Swagger UI's inline start script by hash, see docs_ui).
+CONTENT_SECURITY_POLICY = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+    "connect-src 'self'; font-src 'self'; form-action 'self'; base-uri 'none'; frame-ancestors 'none'"
+)
+SECURITY_HEADERS = (
+    ("Content-Security-Policy", CONTENT_SECURITY_POLICY),
+    ("X-Content-Type-Options", "nosniff"),
+    ("X-Frame-Options", "DENY"),
+    ("Referrer-Policy", "no-referrer"),
+    ("Cross-Origin-Opener-Policy", "same-origin"),
+)
+
+
+class SecurityHeaders:
+    """Pure ASGI middleware: the :data:`SECURITY_HEADERS` on every HTTP response (a header the
+    response already has, such as the /docs page's own policy, is kept).
+
+    It wraps the whole middleware stack, Starlette's ServerErrorMiddleware included (see
+    :func:`_outermost`), so a 500, a 413 from the body limit and a static file carry them too."""
+
+    def __init__(self, app, headers=SECURITY_HEADERS) -> None:
+        self.app = app
+        self.headers = tuple(headers)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def send_with_headers(message):
+            if message["type"] == "http.response.start":
+                headers = MutableHeaders(scope=message)
+                for name, value in self.headers:
+                    headers.setdefault(name, value)
+            await send(message)
+
+        return await self.app(scope, receive, send_with_headers)
+
+
+def _outermost(app: FastAPI, middleware) -> None:
+    """Wrap the app's whole middleware stack in ``middleware`` (``app.add_middleware`` puts user
+    middleware inside ServerErrorMiddleware, whose 500 answers would go out without it)."""
+    build = app.build_middleware_stack
+
+    def build_middleware_stack():
+        return middleware(build())
+
+    app.build_middleware_stack = build_middleware_stack  # type: ignore[method-assign]
 
 DESCRIPTION = """
 The fragment trajectory catalogue: fragments (meshes or mass properties), their aerodynamic
@@ -89,7 +142,8 @@ def create_app(
     docs_ui.install(app, app.title)
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # outermost: runs first
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # first of the user middleware
+    _outermost(app, SecurityHeaders)  # around everything, the 500 handler included
     routers = (
         system_router,
         metrics_router,

@@ -147,7 +147,13 @@ def _object_defaults_as_extension(schemas: dict) -> None:
 
 
 def install(app: FastAPI, reads_need_key: bool) -> None:
-    """Replace ``app.openapi`` with :func:`build` (computed once, then cached)."""
+    """Replace ``app.openapi`` with :func:`build` (computed once, then cached), and serve
+    ``/openapi.json`` under the read rule: with ``FRAGCAT_REQUIRE_API_KEY_FOR_READS`` the document
+    needs the key like every other read (FastAPI's own route is always open)."""
+    from fastapi import Depends
+    from fastapi.responses import JSONResponse
+
+    from services.api.deps import read_access
 
     def openapi() -> dict:
         if app.openapi_schema is None:
@@ -155,3 +161,11 @@ def install(app: FastAPI, reads_need_key: bool) -> None:
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to customise the document
+    url = app.openapi_url
+    if not url:
+        return
+    app.router.routes[:] = [r for r in app.router.routes if getattr(r, "path", None) != url]
+
+    @app.get(url, include_in_schema=False, dependencies=[Depends(read_access)])
+    def openapi_json() -> JSONResponse:
+        return JSONResponse(app.openapi())

@@ -1,6 +1,8 @@
 """``/metrics`` (Prometheus) and ``/jobs/queues`` (JSON): job counts by state and kind, job
 durations, queue depths and progress, read from the database (the system of record) and the
-runner at request time, so every API process answers the same numbers."""
+runner at request time, so every API process answers the same numbers. Both are reads: with
+``FRAGCAT_REQUIRE_API_KEY_FOR_READS`` they need the key (a Prometheus scrape job sends it as an
+``X-API-Key`` header, e.g. ``http_headers`` in its scrape config)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Histo
 from pydantic import BaseModel, Field
 from sqlalchemy import case, func, literal_column, select
 
+from services.api.deps import ReadAccess
 from services.catalog.ensembles.models import Ensemble, TrajectoryMember
 from services.catalog.jobs import service as jobs
 from services.catalog.jobs.models import JOB_STATUSES, Job
@@ -85,7 +88,7 @@ class _Collector:
     response_class=Response,
     responses={200: {"content": {"text/plain; version=0.0.4": {"schema": {"type": "string"}}}}},
 )
-def metrics(request: Request) -> Response:
+def metrics(request: Request, _read: ReadAccess) -> Response:
     """Prometheus metrics: ``fragcat_jobs{kind,queue,status}``, ``fragcat_queue_depth{queue}``,
     ``fragcat_job_duration_seconds{kind}`` (histogram), ``fragcat_members``, ``fragcat_ensembles{status}``."""
     registry = CollectorRegistry(auto_describe=False)
@@ -115,7 +118,7 @@ class QueuesPublic(BaseModel):
 
 
 @router.get("/jobs/queues", response_model=QueuesPublic, operation_id="get_job_queues")
-def job_queues(request: Request) -> QueuesPublic:
+def job_queues(request: Request, _read: ReadAccess) -> QueuesPublic:
     """Per-queue depth, progress and an ETA from the last minute's completion rate."""
     state = request.app.state
     now = datetime.now(UTC)

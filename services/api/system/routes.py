@@ -1,4 +1,9 @@
-"""``/health`` (database, blob store and job runner reachable) and ``/version``."""
+"""``/health`` (database, blob store and job runner reachable) and ``/version``.
+
+With ``FRAGCAT_REQUIRE_API_KEY_FOR_READS`` a caller without a valid key gets only the status
+(``{"status": "ok"}``, 200 or 503 as before: enough for a load balancer or the compose
+healthcheck); the checks' details, the blob directory among them, need the key.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import text
 
+from services.catalog.auth import service as auth
 from services.catalog.blobs.store import BlobNotFound
 from services.catalog.hashing import MODEL_VERSION
 
@@ -17,9 +23,9 @@ router = APIRouter(tags=["system"])
 
 class Health(BaseModel):
     status: str
-    database: dict
-    blob_store: dict
-    job_runner: dict
+    database: dict | None = None  # the details: absent for a caller without a key when reads need one
+    blob_store: dict | None = None
+    job_runner: dict | None = None
 
 
 class Version(BaseModel):
@@ -30,12 +36,23 @@ class Version(BaseModel):
     aero_methods: list[str]
 
 
+def _key_is_valid(state, key: str | None) -> bool:
+    if not key:
+        return False
+    try:
+        with state.sessions() as session:
+            return auth.verify_key(session=session, key=key) is not None
+    except Exception:  # no database, no verified key: the caller gets the status only
+        return False
+
+
 @router.get("/health", response_model=Health, responses={503: {"model": Health}})
 def health(request: Request):
     """200 when the database, the blob store and the job runner all answer; 503 (same body) if not.
 
     The blob store must also hold the newest and oldest blob the catalogue records (a store
-    started from the wrong directory is empty: it answers, but every read would fail)."""
+    started from the wrong directory is empty: it answers, but every read would fail). When
+    reads need a key, a caller without one gets ``{"status": ...}`` only."""
     state = request.app.state
     db: dict[str, bool | str] = {"ok": True}
     try:
@@ -60,8 +77,13 @@ def health(request: Request):
         blob = {"ok": False, "location": blob["location"], "error": str(exc)[:200]}
     runner = state.runner.health()
     ok = db["ok"] and blob["ok"] and runner.get("ok", False)
-    body = Health(status="ok" if ok else "degraded", database=db, blob_store=blob, job_runner=runner)
-    return JSONResponse(body.model_dump(), status_code=200 if ok else 503)
+    status = "ok" if ok else "degraded"
+    code = 200 if ok else 503
+    key = request.headers.get("x-api-key")  # read here, not declared: /health never answers 401
+    if state.settings.require_api_key_for_reads and not _key_is_valid(state, key):
+        return JSONResponse({"status": status}, status_code=code)
+    body = Health(status=status, database=db, blob_store=blob, job_runner=runner)
+    return JSONResponse(body.model_dump(), status_code=code)
 
 
 @router.get("/version", response_model=Version)
