@@ -137,3 +137,125 @@ def test_health_status_only_answer_keeps_the_503(tmp_path):
         r = c.get("/health")
     assert r.status_code == 503 and r.json() == {"status": "degraded"}, r.text
     assert str(tmp_path) not in r.text
+
+
+# mesh.png: drawn once, kept under a derived blob key, decimated, titles as plain text
+
+
+def _mesh_fragment(client, name: str, extents=(0.02, 0.01, 0.005)) -> dict:
+    from tests.services.meshes import box_stl
+
+    r = client.post(
+        "/fragments",
+        files={"mesh": (f"{abs(hash(name))}.stl", box_stl(extents), "model/stl")},
+        data={"length_unit": "m", "density_kg_m3": "7800", "name": name},
+    )
+    assert r.status_code in (200, 201), r.text
+    return r.json()
+
+
+def test_mesh_png_is_drawn_once_and_cached_by_a_derived_key(client, blob_dir, monkeypatch):
+    from services.api.web import render
+
+    calls = []
+    draw = render.mesh_png
+
+    def counting(*args, **kwargs):
+        calls.append(args[2] if len(args) > 2 else kwargs.get("title"))
+        return draw(*args, **kwargs)
+
+    monkeypatch.setattr(render, "mesh_png", counting)
+    f = _mesh_fragment(client, "cached-mesh-box", (0.021, 0.0111, 0.0051))
+    url = f"/ui/fragments/{f['id']}/mesh.png"
+    first = client.get(url)
+    assert first.status_code == 200 and first.headers["content-type"] == "image/png", first.text[:200]
+    second = client.get(url)
+    assert second.content == first.content
+    assert len(calls) == 1, f"the second request drew the mesh again: {calls}"
+    key = first.headers["etag"].strip('"')
+    assert key == render.mesh_cache_key(
+        mesh_sha256=f["mesh_sha256"], title="cached-mesh-box", length_unit="m", filename=f["mesh_filename"]
+    )
+    assert (blob_dir / key[:2] / key[2:]).read_bytes() == first.content, "the cached image is a blob"
+    assert client.get(url, headers={"If-None-Match": f'"{key}"'}).status_code == 304
+    # a new name is a new image (the title shows it): drawn again, under another key
+    r = client.patch(f"/fragments/{f['id']}", json={"name": "renamed-mesh-box"})
+    assert r.status_code == 200, r.text
+    third = client.get(url)
+    assert len(calls) == 2 and "renamed-mesh-box" in calls[-1], calls
+    assert third.headers["etag"] != first.headers["etag"]
+
+
+def test_a_big_mesh_is_drawn_with_a_bounded_number_of_faces(monkeypatch):
+    """327,680 faces (the mesh that took 22 s and 1.3 GB): at most MAX_DRAWN_FACES are drawn,
+    the same ones every time, and the outline is kept (the drawn mesh spans the same box)."""
+    import numpy as np
+    import trimesh
+    from mpl_toolkits.mplot3d import art3d
+
+    from services.api.web import render
+
+    sphere = trimesh.creation.icosphere(subdivisions=7)
+    assert len(sphere.faces) == 327_680
+    v, f = render.decimate_for_drawing(sphere.vertices, sphere.faces)
+    assert 1000 < len(f) <= render.MAX_DRAWN_FACES, len(f)
+    v2, f2 = render.decimate_for_drawing(sphere.vertices, sphere.faces)
+    assert np.array_equal(f, f2) and np.array_equal(v, v2), "decimation must be deterministic"
+    np.testing.assert_allclose(v.min(axis=0), -1.0, atol=0.05)
+    np.testing.assert_allclose(v.max(axis=0), 1.0, atol=0.05)
+    # every kept face keeps its orientation: outward normals on a sphere
+    tri = v[f]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert np.mean(np.einsum("ij,ij->i", normals, tri.mean(axis=1)) > 0) > 0.99
+    drawn = []
+    real = art3d.Poly3DCollection
+
+    class Counting(real):
+        def __init__(self, verts, *args, **kwargs):
+            drawn.append(len(verts))
+            assert len(verts) <= render.MAX_DRAWN_FACES, f"{len(verts)} faces handed to matplotlib"
+            super().__init__(verts, *args, **kwargs)
+
+    monkeypatch.setattr(art3d, "Poly3DCollection", Counting)
+    png = render.mesh_png(sphere.vertices * 0.01, sphere.faces, "big sphere")
+    assert png[:4] == b"\x89PNG" and drawn and max(drawn) <= render.MAX_DRAWN_FACES, drawn
+
+
+MATH_NAMES = ("$x^$", "$\\frac{$", "$$", "a_$^{", "\\$ $\\sqrt$")
+
+
+@pytest.fixture(scope="module")
+def math_named(client):
+    """Fragments whose names are broken matplotlib mathtext, one with a table and an ensemble."""
+    from tests.services.conftest import wait_for
+
+    made = [_mesh_fragment(client, n, (0.0231 + 0.001 * i, 0.0112, 0.0052)) for i, n in enumerate(MATH_NAMES)]
+    fid = made[0]["id"]
+    r = client.post(f"/fragments/{fid}/aero-databases",
+                    json={"method": "newtonian", "mach": [3.0], "step_deg": 30.0, "symmetry": "none"})
+    assert r.status_code in (200, 202), r.text
+    assert wait_for(client, r.json()["url"])["status"] == "ready"
+    r = client.post("/ensembles", json={
+        "fragment_id": fid, "aero": {"kind": "constant_drag", "cd": 1.2, "reference_area_m2": 2.5e-4},
+        "n": 4, "seed": 5, "stop": {"horizontal_speed_m_s": 1000.0},
+        "output": {"drift_stations_m": [5.0], "history_every": 20},
+    })
+    assert r.status_code in (200, 202), r.text
+    assert wait_for(client, r.json()["url"])["status"] == "done"
+    return made
+
+
+def test_math_markup_in_names_draws_every_png_of_the_page(client, math_named):
+    """A name with matplotlib math markup made mesh.png answer 500 (the fuzz campaign's only
+    500): every image the fragment pages link to is a PNG, for every such name."""
+    seen = 0
+    for f in math_named:
+        page = client.get(f"/ui/fragments/{f['id']}")
+        assert page.status_code == 200, page.text[:300]
+        srcs = re.findall(r'<img src="([^"]+\.png[^"]*)"', page.text)
+        assert any(s.endswith("/mesh.png") for s in srcs), srcs
+        for src in srcs:
+            r = client.get(src.replace("&amp;", "&"))
+            assert r.status_code == 200 and r.content[:4] == b"\x89PNG", (f["name"], src, r.status_code)
+            seen += 1
+    assert seen >= len(MATH_NAMES) + 3, "the mesh of each, the maps and the ensemble figures"

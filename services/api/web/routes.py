@@ -15,6 +15,7 @@ too (a browser cannot send the header, so the page then answers 401 with the rea
 from __future__ import annotations
 
 import math
+import threading
 from pathlib import Path
 from typing import Annotated, Any
 from urllib.parse import urlencode
@@ -29,6 +30,7 @@ from services.api.ensembles.schemas import EnsemblePublic
 from services.api.fragments.schemas import FragmentPublic
 from services.api.web import render
 from services.catalog.aero import service as aero
+from services.catalog.blobs.store import BlobNotFound
 from services.catalog.ensembles import creation as ensembles
 from services.catalog.ensembles.figures import figure_png
 from services.catalog.errors import CatalogError, Conflict
@@ -299,19 +301,51 @@ def _png(data: bytes, etag: str | None = None) -> Response:
     return Response(data, media_type="image/png", headers=headers)
 
 
+#: One mesh drawing at a time in this process: a page of several big meshes, or many requests
+#: for one uncached image, queue here instead of each holding its own copy of the mesh.
+_MESH_RENDER = threading.Lock()
+
+
+def _cached(blobs, key: str) -> bytes | None:
+    try:
+        return blobs.backend.get(key) if blobs.backend.exists(key) else None
+    except BlobNotFound:  # removed between the two calls
+        return None
+
+
 @router.get("/fragments/{fragment_id}/mesh.png")
-def mesh_image(fragment_id: Id, session: SessionDep, blobs: BlobsDep, _read: ReadAccess) -> Response:
+def mesh_image(
+    fragment_id: Id, request: Request, session: SessionDep, blobs: BlobsDep, _read: ReadAccess
+) -> Response:
+    """The three views of the fragment's mesh, drawn once and kept in the blob store under a key
+    derived from what the image shows (:func:`render.mesh_cache_key`; no ``blobs`` row: it is a
+    cache, not catalogue data); later requests read it back (or answer 304 to its ETag)."""
     row = fragments.get_fragment(session=session, fragment_id=fragment_id)
     if not row.mesh_sha256:
         return _png(render.unavailable_png("this fragment was given by its mass properties (no mesh)"))
-    data = blobs.get(row.mesh_sha256)
     if row.mesh_length_unit is None:
         return _png(render.unavailable_png("this fragment's mesh has no recorded length unit"))
-    loaded = fragments.load_mesh_bytes(data, row.mesh_filename or "mesh.stl", row.mesh_length_unit)
-    png = render.mesh_png(
-        loaded.mesh.vertices, loaded.mesh.faces, f"{row.name} ({len(loaded.mesh.faces)} faces)"
+    filename = row.mesh_filename or "mesh.stl"
+    key = render.mesh_cache_key(
+        mesh_sha256=row.mesh_sha256, title=row.name, length_unit=row.mesh_length_unit, filename=filename
     )
-    return _png(png, row.mesh_sha256)
+    if request.headers.get("if-none-match") == f'"{key}"':
+        return Response(status_code=304, headers={"ETag": f'"{key}"', "Cache-Control": "no-cache"})
+    png = _cached(blobs, key)
+    if png is None:
+        with _MESH_RENDER:
+            png = _cached(blobs, key)  # drawn by the request this one waited for
+            if png is None:
+                png = _draw_mesh(blobs, row.mesh_sha256, filename, row.mesh_length_unit, row.name)
+                blobs.backend.put(key, png)
+    return _png(png, key)
+
+
+def _draw_mesh(blobs, mesh_sha256: str, filename: str, length_unit: str, name: str) -> bytes:
+    mesh = fragments.load_mesh_bytes(blobs.get(mesh_sha256), filename, length_unit).mesh
+    n, most = len(mesh.faces), render.MAX_DRAWN_FACES
+    drawn = "" if n <= most else f", drawn with at most {most}"
+    return render.mesh_png(mesh.vertices, mesh.faces, f"{name} ({n} faces{drawn})")
 
 
 @router.get("/fragments/{fragment_id}/aero-databases/{aero_database_id}/maps.png")
