@@ -158,7 +158,7 @@ def test_list_filters_sorting_and_pagination(client):
             box_stl((s, s / 2, s / 4)),
             name=f"{tag}-n{i}",
             tags=tag,
-            material="steel" if i % 2 == 0 else "tungsten",
+            material="steel" if i % 2 == 0 else "iron",  # both ~7800 kg/m^3: plausible at 7800
         )
         assert r.status_code == 201, r.text
         ids.append(r.json()["id"])
@@ -175,7 +175,7 @@ def test_list_filters_sorting_and_pagination(client):
     assert [f["id"] for f in r.json()["data"]] == ids[1:4]
     r = client.get("/fragments", params={"tag": tag, "length_min_m": 0.0135})
     assert [f["id"] for f in r.json()["data"]] == ids[2:]
-    r = client.get("/fragments", params={"tag": tag, "material": "TUNGSTEN"})
+    r = client.get("/fragments", params={"tag": tag, "material": "IRON"})
     assert [f["id"] for f in r.json()["data"]] == [ids[1], ids[3]]
     r = client.get("/fragments", params={"name": f"{tag}-N3"})
     assert [f["id"] for f in r.json()["data"]] == [ids[3]]

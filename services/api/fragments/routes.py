@@ -1,94 +1,142 @@
-"""``/fragments``: create (multipart mesh upload or JSON mass properties), list, get, mesh, patch, delete."""
+"""``/fragments``: create (``POST /fragments`` JSON mass properties, ``POST /fragments:upload``
+multipart mesh upload), list, get, mesh, patch, delete."""
 
 from __future__ import annotations
 
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request, Response
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
+from sqlalchemy.orm import Session
 
 from services.api.common import Limit, Offset
 from services.api.deps import BlobsDep, FragmentDep, JsonBody, ReadAccess, SessionDep, SettingsDep, WriteKey
 from services.api.errors import ErrorBody
-from services.api.fragments.schemas import FragmentCreate, FragmentPublic, FragmentsPublic, FragmentUpdate
+from services.api.fragments.schemas import (
+    FragmentCreate,
+    FragmentPublic,
+    FragmentsPublic,
+    FragmentUpdate,
+    FragmentUpload,
+    upload_form_schema,
+)
+from services.catalog.blobs.store import BlobStore
 from services.catalog.errors import Invalid
 from services.catalog.fragments import service
+from services.catalog.fragments.models import Fragment
 from services.catalog.fragments.service import SORTABLE, MassPropertiesInput, MeshUpload
+from services.catalog.settings import Settings
 
 router = APIRouter(prefix="/fragments", tags=["fragments"])
 
-_CREATE_BODY = {
+#: one request content type per operation (openapi-python-client 0.29 cannot generate an
+#: operation with two: its bug #1451)
+_JSON_BODY = {
     "requestBody": {
         "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["mesh", "length_unit", "density_kg_m3"],
-                    "properties": {
-                        "mesh": {
-                            "type": "string",
-                            "format": "binary",
-                            "description": "STL (binary or ASCII), OBJ or PLY surface; closed, one body",
-                        },
-                        "length_unit": {
-                            "type": "string",
-                            "enum": ["m", "cm", "mm", "in"],
-                            "description": "unit of the file's coordinates",
-                        },
-                        "density_kg_m3": {
-                            "type": "number",
-                            "exclusiveMinimum": 0,
-                            "description": "uniform density, kg/m^3",
-                        },
-                        "name": {"type": "string", "maxLength": 200},
-                        "material": {"type": "string", "maxLength": 100},
-                        "tags": {"type": "string", "description": "comma-separated tags"},
-                        "notes": {"type": "string"},
-                    },
-                }
-            },
-            "application/json": {"schema": FragmentCreate.model_json_schema()},
-        },
+        "content": {"application/json": {"schema": FragmentCreate.model_json_schema()}},
     }
+}
+_UPLOAD_BODY = {
+    "requestBody": {"required": True, "content": {"multipart/form-data": {"schema": upload_form_schema()}}}
+}
+_CREATE_RESPONSES: dict[int | str, dict] = {
+    200: {"model": FragmentPublic, "description": "the same fragment already exists"},
+    409: {"model": ErrorBody},
+    413: {"model": ErrorBody},
+    415: {"model": ErrorBody},
 }
 
 
-def _float_field(form, key: str) -> float:
-    raw = form.get(key)
-    if raw is None or (isinstance(raw, str) and not raw.strip()):
-        raise Invalid(f"{key} is required", field=key)
-    try:
-        return float(raw)
-    except (TypeError, ValueError):
-        raise Invalid(f"{key} must be a number, got {str(raw)[:50]!r}", field=key) from None
-
-
-def _text_field(form, key: str, max_length: int) -> str | None:
+def _form_text(form, key: str) -> str | None:
     raw = form.get(key)
     if raw is None:
         return None
     if not isinstance(raw, str):
         raise Invalid(f"{key} must be a text field, not a file", field=key)
-    if len(raw) > max_length:
-        raise Invalid(f"{key} is longer than {max_length} characters", field=key)
-    return raw.strip() or None
+    return raw.strip() or None  # an empty field is an absent one
+
+
+def _upload_fields(form) -> FragmentUpload:
+    """The form's text fields validated by :class:`FragmentUpload` (the limits of the JSON body);
+    a refusal names the first bad field."""
+    values: dict[str, object] = {k: _form_text(form, k) for k in FragmentUpload.model_fields}
+    tags = values["tags"]
+    if isinstance(tags, str):
+        values["tags"] = [t for t in tags.split(",") if t.strip()]
+    try:
+        return FragmentUpload.model_validate({k: v for k, v in values.items() if v is not None})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = str(err["loc"][0]) if err["loc"] else "body"
+        if err["type"] == "missing":
+            hint = " (m, cm, mm or in)" if field == "length_unit" else ""
+            raise Invalid(f"{field} is required{hint}", field=field) from None
+        where = ".".join(map(str, err["loc"]))
+        got = str(err.get("input"))[:50]
+        raise Invalid(f"{where}: {err['msg']}, got {got!r}", field=field) from None
+
+
+async def _from_mesh_form(
+    request: Request, session: Session, blobs: BlobStore, settings: Settings
+) -> tuple[Fragment, bool]:
+    form = await request.form(max_files=1, max_fields=20, max_part_size=settings.max_upload_bytes)
+    mesh = form.get("mesh")
+    if mesh is None or isinstance(mesh, str):
+        raise Invalid("the multipart body needs a 'mesh' file field", field="mesh")
+    fields = _upload_fields(form)
+    upload = MeshUpload(
+        data=await mesh.read(),
+        filename=mesh.filename or "mesh",
+        length_unit=fields.length_unit,
+        density_kg_m3=fields.density_kg_m3,
+        name=fields.name,
+        material=fields.material,
+        tags=tuple(fields.tags),
+        notes=fields.notes,
+        allow_implausible=fields.allow_implausible,
+    )
+    return await run_in_threadpool(
+        service.create_from_mesh,
+        session=session,
+        blobs=blobs,
+        upload=upload,
+        max_faces=settings.max_mesh_faces,
+    )
+
+
+async def _from_json(request: Request, session: Session) -> tuple[Fragment, bool]:
+    try:
+        payload = FragmentCreate.model_validate(json.loads(await request.body() or b"null"))
+    except (ValidationError, ValueError) as exc:
+        raise Invalid(f"invalid fragment JSON: {_brief(exc)}", field=_first_field(exc)) from None
+    fragment_in = MassPropertiesInput(**{**payload.model_dump(), "tags": tuple(payload.tags)})
+    return await run_in_threadpool(
+        service.create_from_mass_properties, session=session, fragment_in=fragment_in
+    )
+
+
+def _created(response: Response, row: Fragment, created: bool) -> FragmentPublic:
+    if not created:
+        response.status_code = 200
+    response.headers["Location"] = f"/fragments/{row.id}"
+    return FragmentPublic.of(row)
+
+
+def _content_type(request: Request) -> str:
+    return request.headers.get("content-type", "").split(";")[0].strip().lower()
 
 
 @router.post(
     "",
     status_code=201,
     response_model=FragmentPublic,
-    openapi_extra=_CREATE_BODY,
-    summary="Create a fragment from a mesh upload or from mass properties",
-    responses={
-        200: {"model": FragmentPublic, "description": "the same fragment already exists"},
-        409: {"model": ErrorBody},
-        413: {"model": ErrorBody},
-        415: {"model": ErrorBody},
-    },
+    openapi_extra=_JSON_BODY,
+    summary="Create a fragment from its mass properties (JSON)",
+    # 400: a malformed multipart body (still accepted here at runtime, see the description)
+    responses={**_CREATE_RESPONSES, 400: {"model": ErrorBody}},
 )
 async def create_fragment(
     request: Request,
@@ -98,63 +146,77 @@ async def create_fragment(
     settings: SettingsDep,
     _key: WriteKey,
 ) -> FragmentPublic:
-    """Multipart (``mesh`` file, ``length_unit``, ``density_kg_m3``, optional ``name``, ``material``,
-    ``tags``) computes the mass properties from the mesh; JSON (:class:`FragmentCreate`) stores the
-    given mass properties. 201 for a new fragment, 200 with the existing one for a repeat."""
+    """Store the given mass properties (SI units). 201 for a new fragment, 200 with the existing
+    one for a repeat; 422 naming the field for an implausible fragment (a unit slip) unless
+    ``allow_implausible`` is true.
+
+    A mesh upload is ``POST /fragments:upload``. A ``multipart/form-data`` mesh upload sent to
+    ``POST /fragments`` is still accepted, exactly as ``POST /fragments:upload`` takes it (this
+    operation took both before; the document now gives each operation one content type, so that
+    generated clients work)."""
     # End the key check's transaction before the body streams in: a slow 50 MB upload must not
     # hold a transaction open (on SQLite, the database's single write lock) for its duration.
     session.commit()
-    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    ctype = _content_type(request)
     if ctype == "application/json":
-        try:
-            payload = FragmentCreate.model_validate(json.loads(await request.body() or b"null"))
-        except (ValidationError, ValueError) as exc:
-            raise Invalid(f"invalid fragment JSON: {_brief(exc)}", field="body") from None
-        fragment_in = MassPropertiesInput(**{**payload.model_dump(), "tags": tuple(payload.tags)})
-        row, created = await run_in_threadpool(
-            service.create_from_mass_properties, session=session, fragment_in=fragment_in
-        )
-    elif ctype == "multipart/form-data":
-        form = await request.form(max_files=1, max_fields=20, max_part_size=settings.max_upload_bytes)
-        mesh = form.get("mesh")
-        if mesh is None or isinstance(mesh, str):
-            raise Invalid("the multipart body needs a 'mesh' file field", field="mesh")
-        data = await mesh.read()
-        unit = _text_field(form, "length_unit", 8)
-        if unit is None:
-            raise Invalid("length_unit is required (m, cm, mm or in)", field="length_unit")
-        tags = _text_field(form, "tags", 2000)
-        upload = MeshUpload(
-            data=data,
-            filename=mesh.filename or "mesh",
-            length_unit=unit,
-            density_kg_m3=_float_field(form, "density_kg_m3"),
-            name=_text_field(form, "name", 200),
-            material=_text_field(form, "material", 100),
-            tags=tuple(t for t in (tags or "").split(",") if t.strip()),
-            notes=_text_field(form, "notes", 10_000),
-        )
-        row, created = await run_in_threadpool(
-            service.create_from_mesh, session=session, blobs=blobs, upload=upload
-        )
+        row, created = await _from_json(request, session)
+    elif ctype == "multipart/form-data":  # the mesh upload's former address, kept for old callers
+        row, created = await _from_mesh_form(request, session, blobs, settings)
     else:
-        from fastapi import HTTPException
-
         raise HTTPException(
             415,
-            f"POST /fragments takes multipart/form-data (mesh upload) or "
-            f"application/json (mass properties), not {ctype or 'no content type'}",
+            "POST /fragments takes application/json (mass properties); a mesh upload is "
+            f"multipart/form-data to POST /fragments:upload; not {ctype or 'no content type'}",
         )
-    if not created:
-        response.status_code = 200
-    response.headers["Location"] = f"/fragments/{row.id}"
-    return FragmentPublic.of(row)
+    return _created(response, row, created)
+
+
+@router.post(
+    ":upload",
+    status_code=201,
+    response_model=FragmentPublic,
+    openapi_extra=_UPLOAD_BODY,
+    summary="Create a fragment from a mesh upload (multipart)",
+    responses=_CREATE_RESPONSES,
+)
+async def upload_fragment(
+    request: Request,
+    response: Response,
+    session: SessionDep,
+    blobs: BlobsDep,
+    settings: SettingsDep,
+    _key: WriteKey,
+) -> FragmentPublic:
+    """Multipart form: the ``mesh`` file (STL, OBJ or PLY; at most ``FRAGCAT_MAX_MESH_FACES``
+    faces, 413 above, counted before any geometry runs), ``length_unit``, ``density_kg_m3`` and
+    optional ``name``, ``material``, ``tags`` (comma-separated), ``notes``, ``allow_implausible``.
+    The server computes the mass properties. 201 for a new fragment, 200 with the existing one for
+    a repeat (same bytes, unit and density); 422 naming the field for an implausible fragment (a
+    mm mesh sent as m, a density in g/cm^3) unless ``allow_implausible`` is true. A refused upload
+    stores nothing."""
+    session.commit()  # as in create_fragment: no transaction open while the upload streams in
+    ctype = _content_type(request)
+    if ctype != "multipart/form-data":
+        raise HTTPException(
+            415,
+            "POST /fragments:upload takes multipart/form-data (a mesh file and its fields); mass "
+            f"properties are application/json to POST /fragments; not {ctype or 'no content type'}",
+        )
+    row, created = await _from_mesh_form(request, session, blobs, settings)
+    return _created(response, row, created)
 
 
 def _brief(exc: Exception) -> str:
     if isinstance(exc, ValidationError):
         return "; ".join(f"{'.'.join(map(str, e['loc'])) or 'body'}: {e['msg']}" for e in exc.errors()[:5])
     return str(exc)
+
+
+def _first_field(exc: Exception) -> str:
+    """The top-level field of the first validation error (``body`` for unparsable JSON)."""
+    if isinstance(exc, ValidationError) and exc.errors() and exc.errors()[0]["loc"]:
+        return str(exc.errors()[0]["loc"][0])
+    return "body"
 
 
 @router.get("", response_model=FragmentsPublic, summary="List fragments with filters, sorting and pagination")

@@ -9,6 +9,15 @@ from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from services.catalog.db import Base, UTCDateTime
 
+#: Limits of a fragment's descriptive fields: the one definition used by the columns below, the JSON
+#: body (``FragmentCreate``, ``FragmentUpdate``), the multipart upload form and the service's checks.
+NAME_MAX_LENGTH = 200
+MATERIAL_MAX_LENGTH = 100
+TAG_MAX_LENGTH = 64
+TAG_PATTERN = r"^[A-Za-z0-9_.:+-]+$"
+MAX_TAGS = 50
+NOTES_MAX_LENGTH = 10_000
+
 
 class Fragment(Base):
     """One catalogued fragment.
@@ -28,8 +37,8 @@ class Fragment(Base):
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(200), index=True)
-    material: Mapped[str | None] = mapped_column(String(100), index=True)
+    name: Mapped[str] = mapped_column(String(NAME_MAX_LENGTH), index=True)
+    material: Mapped[str | None] = mapped_column(String(MATERIAL_MAX_LENGTH), index=True)
     density_kg_m3: Mapped[float | None] = mapped_column(Float)
     source: Mapped[str] = mapped_column(String(20))
     input_hash: Mapped[str] = mapped_column(String(64), unique=True)
@@ -50,6 +59,8 @@ class Fragment(Base):
     aspect_ratio_length_thickness: Mapped[float | None] = mapped_column(Float)
     notes: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), server_default=func.now(), index=True)
+    #: the name of the API key that created it (None: stored before migration 0007)
+    owner_key: Mapped[str | None] = mapped_column(String(100))
 
     tags: Mapped[list[FragmentTag]] = relationship(
         back_populates="fragment", cascade="all, delete-orphan", lazy="selectin", order_by="FragmentTag.tag"
@@ -60,6 +71,6 @@ class FragmentTag(Base):
     __tablename__ = "fragment_tags"
 
     fragment_id: Mapped[int] = mapped_column(ForeignKey("fragments.id", ondelete="CASCADE"), primary_key=True)
-    tag: Mapped[str] = mapped_column(String(64), primary_key=True, index=True)
+    tag: Mapped[str] = mapped_column(String(TAG_MAX_LENGTH), primary_key=True, index=True)
 
     fragment: Mapped[Fragment] = relationship(back_populates="tags")

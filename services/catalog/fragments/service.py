@@ -19,8 +19,16 @@ from sqlalchemy.orm import Session
 
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
-from services.catalog.errors import Conflict, Invalid, NotFound
-from services.catalog.fragments.models import Fragment, FragmentTag
+from services.catalog.errors import Conflict, Invalid, NotFound, TooLarge
+from services.catalog.fragments.meshcount import count_faces
+from services.catalog.fragments.models import (
+    MAX_TAGS,
+    NAME_MAX_LENGTH,
+    TAG_MAX_LENGTH,
+    TAG_PATTERN,
+    Fragment,
+    FragmentTag,
+)
 from services.catalog.hashing import input_hash
 
 # fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
@@ -36,7 +44,7 @@ if TYPE_CHECKING:  # annotations only
 
 MESH_MEDIA_TYPES = {"stl": "model/stl", "obj": "model/obj", "ply": "application/ply"}
 SORTABLE = ("id", "name", "mass_kg", "characteristic_length_m", "created_at", "density_kg_m3")
-_TAG_RE = re.compile(r"^[A-Za-z0-9_.:+-]{1,64}$")
+_TAG_RE = re.compile(TAG_PATTERN)
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,8 @@ class MeshUpload:
     material: str | None = None
     tags: tuple[str, ...] = ()
     notes: str | None = None
+    #: the explicit override of the plausibility check (fragmodel.geometry.plausibility)
+    allow_implausible: bool = False
 
 
 @dataclass(frozen=True)
@@ -68,14 +78,63 @@ class MassPropertiesInput:
     material: str | None = None
     tags: tuple[str, ...] = ()
     notes: str | None = None
+    allow_implausible: bool = False
 
 
 def _check_tags(tags: Iterable[str]) -> list[str]:
     out = sorted({t.strip() for t in tags if t and t.strip()})
+    if len(out) > MAX_TAGS:
+        raise Invalid(f"at most {MAX_TAGS} tags, got {len(out)}", field="tags")
     for t in out:
-        if not _TAG_RE.match(t):
-            raise Invalid(f"tag {t!r} is not allowed: use 1-64 letters, digits or _ . : + -", field="tags")
+        if len(t) > TAG_MAX_LENGTH or not _TAG_RE.match(t):
+            raise Invalid(
+                f"tag {t[:80]!r} is not allowed: use 1-{TAG_MAX_LENGTH} letters, digits or _ . : + -",
+                field="tags",
+            )
     return out
+
+
+def check_plausible(
+    *,
+    mass_kg: float | None = None,
+    characteristic_length_m: float | None = None,
+    density_kg_m3: float | None = None,
+    material: str | None = None,
+    length_unit: str | None = None,
+    allow_implausible: bool = False,
+    field: str | None = None,
+) -> None:
+    """:func:`fragmodel.geometry.plausibility.check_fragment` as :class:`Invalid` (HTTP 422) naming
+    the input to fix (``field``, else the quantity the check names: ``length_unit``,
+    ``density_kg_m3``, ``mass_kg`` or ``characteristic_length_m``), the message suggesting the
+    likely unit and the ``allow_implausible`` override."""
+    from fragmodel.geometry.plausibility import ImplausibleFragment, check_fragment
+
+    try:
+        check_fragment(
+            mass_kg=mass_kg,
+            characteristic_length_m=characteristic_length_m,
+            density_kg_m3=density_kg_m3,
+            material=material,
+            length_unit=length_unit,
+            allow_implausible=allow_implausible,
+        )
+    except ImplausibleFragment as exc:
+        raise Invalid(str(exc), field=field or exc.field) from None
+
+
+def check_face_count(data: bytes, ext: str, filename: str, max_faces: int | None) -> int:
+    """The faces the mesh file declares (:func:`~services.catalog.fragments.meshcount.count_faces`),
+    refused with :class:`TooLarge` (HTTP 413) above ``max_faces`` (``FRAGCAT_MAX_MESH_FACES``)."""
+    n = count_faces(data, ext)
+    if max_faces is not None and n > max_faces:
+        raise TooLarge(
+            f"{filename or 'mesh'}: {n:,} faces, more than the limit of {max_faces:,} "
+            "(FRAGCAT_MAX_MESH_FACES); decimate the mesh (a fragment needs a few thousand faces "
+            "at most for its mass properties and aerodynamics)",
+            field="mesh",
+        )
+    return n
 
 
 def _safe_filename(filename: str) -> str:
@@ -155,10 +214,19 @@ def _insert(session: Session, fragment: Fragment, tags: list[str]) -> tuple[Frag
     return row, True
 
 
-def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) -> tuple[Fragment, bool]:
+def create_from_mesh(
+    *, session: Session, blobs: BlobStore, upload: MeshUpload, max_faces: int | None = None
+) -> tuple[Fragment, bool]:
     """Create a fragment from a mesh upload; ``(fragment, created)``.
 
     The same bytes, length unit and density return the existing fragment (``created`` False).
+
+    Order, so that a refusal costs little and leaves nothing behind: the cheap checks (density and
+    its material, tags, format, unit, the face count against ``max_faces``), the lookup of an
+    existing fragment, then the geometry (validation, mass properties, box) with NO transaction
+    open when the session had none before this call (the API's: a long computation must not hold
+    a snapshot and a pooled connection "idle in transaction"), the plausibility of the result, and
+    only then the blob bytes and the rows. A refused or failed upload writes no blob.
     """
 
     from fragmodel.geometry import mass_properties
@@ -166,6 +234,12 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
     from fragmodel.geometry.units import LENGTH_UNITS
 
     _check_density(upload.density_kg_m3, required=True)
+    # a density slip (7.8 for steel's 7800) is refused before any geometry runs
+    check_plausible(
+        density_kg_m3=upload.density_kg_m3,
+        material=upload.material,
+        allow_implausible=upload.allow_implausible,
+    )
     if not upload.data:
         raise Invalid(f"{upload.filename or 'mesh'}: empty file", field="mesh")
     tags = _check_tags(upload.tags)
@@ -184,22 +258,40 @@ def create_from_mesh(*, session: Session, blobs: BlobStore, upload: MeshUpload) 
             f"unknown length unit {upload.length_unit!r}; use one of {', '.join(LENGTH_UNITS)}",
             field="length_unit",
         )
+    check_face_count(upload.data, ext, upload.filename, max_faces)
     digest = input_hash(
         "fragment/mesh", {"mesh_sha256": mesh_sha, "length_unit": unit, "density_kg_m3": upload.density_kg_m3}
     )
+    began = not session.in_transaction()
     existing = _existing(session, digest)
     if existing is not None:
+        # the same answer as for a first submission: an implausible fragment stored with the
+        # override is returned again only with the override
+        check_plausible(
+            mass_kg=existing.mass_kg,
+            characteristic_length_m=existing.characteristic_length_m,
+            length_unit=unit,
+            allow_implausible=upload.allow_implausible,
+        )
         return existing, False
+    if began:  # end the lookup's read-only transaction: none is held while the geometry runs
+        session.commit()
     loaded = load_mesh_bytes(upload.data, upload.filename, unit)
     try:
         mp = mass_properties(loaded.mesh, upload.density_kg_m3)
     except ValueError as exc:
         raise Invalid(f"{upload.filename}: {exc}", field="mesh") from None
+    check_plausible(
+        mass_kg=mp.mass_kg,
+        characteristic_length_m=mp.characteristic_length_m,
+        length_unit=unit,
+        allow_implausible=upload.allow_implausible,
+    )
+    ar_w, ar_t = _aspect_ratios(loaded.mesh)
     sha = blobs.put(
         session=session, data=upload.data, media_type=MESH_MEDIA_TYPES.get(ext, "application/octet-stream")
     )
-    ar_w, ar_t = _aspect_ratios(loaded.mesh)
-    name = (upload.name or Path(upload.filename or "fragment").stem or "fragment")[:200]
+    name = (upload.name or Path(upload.filename or "fragment").stem or "fragment")[:NAME_MAX_LENGTH]
     row = Fragment(
         name=name,
         material=upload.material,
@@ -227,6 +319,13 @@ def create_from_mass_properties(
 
     _check_density(fragment_in.density_kg_m3, required=False)
     tags = _check_tags(fragment_in.tags)
+    check_plausible(
+        mass_kg=fragment_in.mass_kg,
+        characteristic_length_m=fragment_in.characteristic_length_m,
+        density_kg_m3=fragment_in.density_kg_m3,
+        material=fragment_in.material,
+        allow_implausible=fragment_in.allow_implausible,
+    )
     try:
         science = ScienceFragment.from_mass_properties(
             mass_kg=fragment_in.mass_kg,
@@ -260,7 +359,7 @@ def create_from_mass_properties(
     if existing is not None:
         return existing, False
     row = Fragment(
-        name=fragment_in.name[:200],
+        name=fragment_in.name[:NAME_MAX_LENGTH],
         material=fragment_in.material,
         density_kg_m3=fragment_in.density_kg_m3,
         source="mass_properties",
@@ -335,10 +434,21 @@ def update_fragment(
     material: str | None = None,
     notes: str | None = None,
     tags: list[str] | None = None,
+    allow_implausible: bool = False,
 ) -> Fragment:
-    """Change the descriptive fields (never the physics: that would be a new fragment)."""
+    """Change the descriptive fields (never the physics: that would be a new fragment).
+
+    A new ``material`` must agree with the stored density (the materials table of
+    :mod:`fragmodel.geometry.plausibility`) unless ``allow_implausible``."""
+    if material is not None and material != fragment.material:
+        check_plausible(
+            density_kg_m3=fragment.density_kg_m3,
+            material=material,
+            allow_implausible=allow_implausible,
+            field="material",
+        )
     if name is not None:
-        fragment.name = name[:200]
+        fragment.name = name[:NAME_MAX_LENGTH]
     if material is not None:
         fragment.material = material
     if notes is not None:
