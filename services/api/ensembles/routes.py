@@ -35,6 +35,7 @@ from services.api.errors import ErrorBody
 from services.api.fragments.schemas import FragmentPublic
 from services.catalog.ensembles import creation, figures, members, summaries
 from services.catalog.ensembles.figures import FIGURES
+from services.catalog.ensembles.limits import EnsembleLimits
 from services.catalog.ensembles.members import MEMBER_SORTABLE
 
 router = APIRouter(tags=["ensembles"])
@@ -90,6 +91,7 @@ def create_ensemble(
         tree=body.tree(),
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
+        limits=EnsembleLimits.of(settings),
     )
     if body.was_v1_body:
         _deprecated_v1_body(response)
@@ -160,6 +162,7 @@ def extend_ensemble(
         additional=body.additional,
         max_members=settings.max_ensemble_members,
         batch_size=settings.ensemble_batch_size,
+        limits=EnsembleLimits.of(settings),
     )
     return queued(
         EnsemblePublic.of,
@@ -247,25 +250,40 @@ def get_member(
     "/ensembles/{ensemble_id}/members/{member_index}/history",
     response_model=HistoryPublic,
     responses=_404,
-    summary="Decimated time history of one member (when the ensemble kept them)",
+    summary="Decimated time history of one member (when the ensemble kept them), paged by samples",
 )
 def get_history(
     ensemble_id: Id,
     member_index: MemberIndex,
     session: SessionDep,
     blobs: BlobsDep,
+    settings: SettingsDep,
     _read: ReadAccess,
     _ensemble: EnsembleDep,
+    offset: Annotated[int, Query(ge=0, le=MAX_ID, description="first sample of the page")] = 0,
+    limit: Annotated[
+        int | None,
+        Query(ge=1, le=MAX_ID, description="samples in the page (default and at most "
+              "FRAGCAT_HISTORY_PAGE_SAMPLES, 50,000)"),
+    ] = None,
 ) -> HistoryPublic:
     member = members.get_member(session=session, ensemble_id=ensemble_id, member_index=member_index)
     h = members.history(blobs=blobs, member=member)
+    count = int(len(h["time_s"]))
+    page = min(limit or settings.history_page_samples, settings.history_page_samples)
+    window = slice(offset, offset + page)
+    end = min(count, offset + page)
     return HistoryPublic(
         member_index=member_index,
-        time_s=h["time_s"].tolist(),
-        position_m=h["position_m"].tolist(),
-        velocity_m_s=h["velocity_m_s"].tolist(),
-        quaternion=h["quaternion"].tolist(),
-        omega_body_rad_s=h["omega_body_rad_s"].tolist(),
+        count=count,
+        offset=offset,
+        limit=page,
+        next_offset=end if end < count else None,
+        time_s=h["time_s"][window].tolist(),
+        position_m=h["position_m"][window].tolist(),
+        velocity_m_s=h["velocity_m_s"][window].tolist(),
+        quaternion=h["quaternion"][window].tolist(),
+        omega_body_rad_s=h["omega_body_rad_s"][window].tolist(),
     )
 
 
@@ -299,6 +317,15 @@ def catalogue_summary(
     mass_max_kg: Annotated[float | None, Query(allow_inf_nan=False)] = None,
     tag: Annotated[str | None, Query(max_length=64)] = None,
     material: Annotated[str | None, Query(max_length=100)] = None,
+    scenario: Annotated[
+        str | None,
+        Query(
+            max_length=64,
+            description="a scenario key (services.catalog.scenarios.scenario_key of an ensemble's spec, "
+            "e.g. sc-0123456789ab: launch, stop, environment and aero kind): each fragment's latest "
+            "ensemble of that scenario, and only fragments that have one",
+        ),
+    ] = None,
 ) -> CataloguePublic:
     rows, count = summaries.catalogue_summary(
         session=session,
@@ -308,6 +335,7 @@ def catalogue_summary(
         mass_max_kg=mass_max_kg,
         tag=tag,
         material=material,
+        scenario=scenario,
         offset=offset,
         limit=limit,
     )

@@ -276,6 +276,10 @@ class MembersPublic(BaseModel):
 
 class HistoryPublic(BaseModel):
     member_index: int
+    count: int = Field(description="samples of the whole history")
+    offset: int = Field(description="first sample of this page")
+    limit: int = Field(description="page size (at most FRAGCAT_HISTORY_PAGE_SAMPLES)")
+    next_offset: int | None = Field(description="offset of the next page; null on the last page")
     time_s: list[float]
     position_m: list[list[float]]
     velocity_m_s: list[list[float]]

@@ -15,8 +15,9 @@ from sqlalchemy.orm import Session
 from services.catalog.aero import service as aero
 from services.catalog.blobs.store import BlobStore
 from services.catalog.db import add_unless_hashed
+from services.catalog.ensembles.limits import EnsembleLimits, check_cost, check_request
 from services.catalog.ensembles.models import Ensemble
-from services.catalog.ensembles.spec import build_spec
+from services.catalog.ensembles.spec import build_spec, stored_tree
 from services.catalog.errors import Conflict, Invalid, NotFound
 from services.catalog.fragments import service as fragments
 from services.catalog.hashing import ensemble_input_hash, input_hash
@@ -128,12 +129,14 @@ def create_ensemble(
     tree: dict,
     max_members: int,
     batch_size: int | None,
+    limits: EnsembleLimits | None = None,
 ) -> tuple[Ensemble, bool, list[int]]:
     """Validate and store an ensemble and queue its batches; ``(ensemble, created, job_ids)``.
 
     ``tree``: the ensemble tree of ``fragmodel.schema`` (the ``POST /ensembles`` body without the
     ids; the codec fills in the defaults). With ``aero_database_id`` its ``aero`` is omitted or
-    ``{"kind": "table", "rate_damping": ...}``; without, an analytic model.
+    ``{"kind": "table", "rate_damping": ...}``; without, an analytic model. ``limits``: the
+    bounds of one request (:mod:`services.catalog.ensembles.limits`; None: their defaults).
     """
 
     from fragmodel.aero import table_for_fragment
@@ -178,6 +181,9 @@ def create_ensemble(
         moved_from = table.flags.get("moments_transferred_from_m")
     spec = build_spec(science_fragment=science, table=table, tree=tree)  # Invalid naming the field
     spec_dict = spec.to_dict()  # the canonical v2 tree: what is stored and hashed
+    limits = limits or EnsembleLimits()
+    check_request(spec_dict, limits)
+    check_cost(spec_dict, spec.n, limits)
     digest = ensemble_input_hash(
         fragment_hash=fragment.input_hash,
         aero_hash=aero_hash,
@@ -205,9 +211,16 @@ def create_ensemble(
 
 
 def extend_ensemble(
-    *, session: Session, ensemble: Ensemble, additional: int, max_members: int, batch_size: int | None
+    *,
+    session: Session,
+    ensemble: Ensemble,
+    additional: int,
+    max_members: int,
+    batch_size: int | None,
+    limits: EnsembleLimits | None = None,
 ) -> list[int]:
-    """Grow the ensemble by ``additional`` members (N..N+K-1, same root seed); returns job ids."""
+    """Grow the ensemble by ``additional`` members (N..N+K-1, same root seed); returns job ids.
+    The grown ensemble's estimated cost is bounded as a new one's (``limits``)."""
     if isinstance(additional, bool) or not isinstance(additional, int) or additional <= 0:
         raise Invalid(f"additional must be a positive integer, got {additional!r}", field="additional")
     # Lock the row: two concurrent extensions get consecutive, non-overlapping index ranges.
@@ -219,6 +232,10 @@ def extend_ensemble(
         raise Conflict(f"ensemble {locked.id} failed ({locked.error}); create a new one")
     start = locked.n_requested
     _check_n(start + additional, max_members, "n_requested + additional")
+    from fragmodel import schema
+
+    check_cost(schema.decode_ensemble(stored_tree(locked), where=""), start + additional,
+               limits or EnsembleLimits(), field="additional")
     locked.n_requested = start + additional
     locked.status = "running"
     locked.finished_at = None

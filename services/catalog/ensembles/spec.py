@@ -7,6 +7,7 @@ cannot give a useful answer), ``stored_tree`` (a stored spec as the v2 tree) and
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -60,16 +61,38 @@ def stored_tree(ensemble: Ensemble) -> dict[str, Any]:
 #: 2.5 m in it; any larger step integrates nothing useful (every member of a dt_s = 1e9 request
 #: "failed" and the ensemble still ended done).
 MAX_RK4_DT_S = 1e-3
+#: Largest nominal initial speed accepted (m/s): 40 times the report's 2.5 km/s. A speed of 1e300
+#: m/s passed the API and failed every batch ("initial_states row 0 is not finite").
+MAX_INITIAL_SPEED_M_S = 1e5
+#: Largest speed_sigma_m_s as a fraction of the nominal speed. A member's speed is
+#: ``speed0 + sigma * Phi^-1(u)`` with ``u`` an open uniform double, so ``|Phi^-1(u)| < 8.3``:
+#: at most a ninth never draws a non-positive speed, which failed its whole batch in the worker.
+MAX_SPEED_SIGMA_FRACTION = 1.0 / 9.0
 
 
 def check_flight(spec: EnsembleSpec) -> None:
     """Refuse flights that are valid numbers but cannot give a useful answer (Invalid, naming the
-    field): a stop speed at or above the initial speed (every member stops at distance 0), an RK4
-    step above :data:`MAX_RK4_DT_S` or longer than the stop time."""
+    field): an initial speed above :data:`MAX_INITIAL_SPEED_M_S` or a speed spread that draws
+    non-positive speeds (both failed every batch in the worker), a stop speed at or above the
+    initial speed (every member stops at distance 0), an RK4 step above :data:`MAX_RK4_DT_S` or
+    longer than the stop time."""
     stops = spec.config.stops
     assert stops is not None, "FlightConfig refuses a configuration without stops"
     v0 = np.asarray(spec.velocity_m_s, dtype=float)
-    speed0 = float(np.linalg.norm(v0))
+    speed0 = math.hypot(*(float(x) for x in v0))  # no overflow to inf at 1e300
+    if not speed0 <= MAX_INITIAL_SPEED_M_S:
+        raise Invalid(
+            f"initial.velocity_m_s has a speed of {speed0:g} m/s; at most {MAX_INITIAL_SPEED_M_S:g} m/s",
+            field="initial.velocity_m_s",
+        )
+    sigma = float(spec.speed_sigma_m_s)
+    if sigma > MAX_SPEED_SIGMA_FRACTION * speed0:
+        raise Invalid(
+            f"speed_sigma_m_s={sigma:g} m/s is above a ninth of the nominal speed "
+            f"{speed0:g} m/s (at most {MAX_SPEED_SIGMA_FRACTION * speed0:g} m/s): members would draw "
+            "non-positive initial speeds",
+            field="speed_sigma_m_s",
+        )
     if stops.speed_m_s is not None and stops.speed_m_s >= speed0:
         raise Invalid(
             f"stop.speed_m_s={stops.speed_m_s:g} m/s is not below the initial speed {speed0:g} m/s "
