@@ -13,6 +13,7 @@ from fastapi import FastAPI
 from starlette.datastructures import MutableHeaders
 
 from services.api import docs_ui, errors, openapi_doc
+from services.api.audit import AuditLog
 from services.api.limits import BodySizeLimit, JsonLimits
 from services.catalog.blobs.store import BlobStore, make_backend
 from services.catalog.db import session_factory
@@ -142,7 +143,8 @@ def create_app(
     docs_ui.install(app, app.title)
     openapi_doc.install(app, reads_need_key=settings.require_api_key_for_reads)
     app.add_middleware(JsonLimits, max_bytes=settings.max_json_bytes)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)  # first of the user middleware
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(AuditLog, sessions_of=lambda: app.state.sessions)  # first: sees every answer
     _outermost(app, SecurityHeaders)  # around everything, the 500 handler included
     routers = (
         system_router,

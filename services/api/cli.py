@@ -5,7 +5,8 @@
     fragcat db upgrade [--revision REV]   apply the Alembic migrations (alembic upgrade head)
     fragcat db downgrade --revision REV   revert migrations
     fragcat apikey create --name NAME     create an API key and print it once
-    fragcat apikey list | revoke --name NAME
+    fragcat apikey list | revoke --name NAME | admin --name NAME [--remove]
+    fragcat audit [--key NAME] [--json]    which key made which write request
     fragcat worker [--queues Q,...] [--concurrency N]   a Celery worker (services/api/ops_cli.py)
     fragcat beat                          the periodic job reaper for a Celery fleet
     fragcat jobs list | requeue ID... | cancel ID...    operate on jobs
@@ -158,7 +159,7 @@ def cmd_apikey_create(args) -> int:
 
     try:
         with _session() as session:
-            key = create_key(session=session, name=args.name)
+            key = create_key(session=session, name=args.name, admin=args.admin)
     except CatalogError as exc:
         raise UserError(exc.message) from None
     except OperationalError as exc:
@@ -185,6 +186,7 @@ def cmd_apikey_list(args) -> int:
                 "prefix": k.prefix,
                 "created_at": k.created_at.isoformat(),
                 "revoked": k.revoked_at is not None,
+                "admin": bool(k.is_admin),
             }
             for k in list_keys(session=session)
         ]
@@ -193,7 +195,8 @@ def cmd_apikey_list(args) -> int:
     else:
         for k in keys:
             state = "revoked" if k["revoked"] else "active"
-            print(f"{k['name']}\t{k['prefix']}...\t{k['created_at']}\t{state}")
+            role = "admin" if k["admin"] else "key"
+            print(f"{k['name']}\t{k['prefix']}...\t{k['created_at']}\t{state}\t{role}")
     return 0
 
 
@@ -206,6 +209,44 @@ def cmd_apikey_revoke(args) -> int:
             revoke_key(session=session, name=args.name)
     except CatalogError as exc:
         raise UserError(exc.message) from None
+    return 0
+
+
+def cmd_apikey_admin(args) -> int:
+    from services.catalog.auth.service import set_admin
+    from services.catalog.errors import CatalogError
+
+    try:
+        with _session() as session:
+            set_admin(session=session, name=args.name, admin=not args.remove)
+    except CatalogError as exc:
+        raise UserError(exc.message) from None
+    return 0
+
+
+def cmd_audit(args) -> int:
+    from services.catalog.auth.service import list_audit
+
+    with _session() as session:
+        rows = [
+            {
+                "at": r.at.isoformat(),
+                "key": r.key_name,
+                "method": r.method,
+                "path": r.path,
+                "status": r.status_code,
+                "location": r.location,
+                "client": r.client,
+            }
+            for r in list_audit(session=session, key_name=args.key, limit=args.limit)
+        ]
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        for r in rows:
+            where = f" -> {r['location']}" if r["location"] else ""
+            who = r["key"] if r["key"] is not None else "(no valid key)"
+            print(f"{r['at']}\t{who}\t{r['method']} {r['path']}\t{r['status']}{where}")
     return 0
 
 
@@ -240,6 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     create = keysub.add_parser("create", help="create a key and print it once")
     create.add_argument("--name", required=True, help="who or what the key is for (unique)")
     create.add_argument("--json", action="store_true", help="print {name, key} as JSON")
+    create.add_argument(
+        "--admin", action="store_true", help="an admin key: may rename and delete every key's data"
+    )
     create.set_defaults(func=cmd_apikey_create)
     ls = keysub.add_parser("list", help="list keys (names and prefixes, never the keys)")
     ls.add_argument("--json", action="store_true")
@@ -247,6 +291,16 @@ def build_parser() -> argparse.ArgumentParser:
     revoke = keysub.add_parser("revoke", help="revoke a key by name")
     revoke.add_argument("--name", required=True)
     revoke.set_defaults(func=cmd_apikey_revoke)
+    admin = keysub.add_parser("admin", help="make a key an admin key (or, with --remove, an ordinary one)")
+    admin.add_argument("--name", required=True)
+    admin.add_argument("--remove", action="store_true", help="take the admin right away")
+    admin.set_defaults(func=cmd_apikey_admin)
+
+    audit = sub.add_parser("audit", help="the audit log: which key made which write request, newest first")
+    audit.add_argument("--key", metavar="NAME", help="only this key's requests")
+    audit.add_argument("--limit", type=int, default=100, help="how many entries (default 100)")
+    audit.add_argument("--json", action="store_true", help="print a JSON array")
+    audit.set_defaults(func=cmd_audit)
 
     from services.api import batch, query
 

@@ -82,18 +82,33 @@ def _check_key(session: Session, key: str | None) -> str:
     return name
 
 
-def require_write_key(session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER]) -> str:
-    """Writes always need a valid key; returns the key's name."""
-    return _check_key(session, x_api_key)
+def require_write_key(
+    request: Request, session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER]
+) -> str:
+    """Writes always need a valid key; returns the key's name (also ``request.state.api_key_name``,
+    which the audit log records)."""
+    name = _check_key(session, x_api_key)
+    request.state.api_key_name = name
+    return name
 
 
 def read_access(
-    settings: SettingsDep, session: SessionDep, x_api_key: Annotated[str | None, _KEY_HEADER]
+    request: Request,
+    settings: SettingsDep,
+    session: SessionDep,
+    x_api_key: Annotated[str | None, _KEY_HEADER],
 ) -> str | None:
     """Reads are open unless ``FRAGCAT_REQUIRE_API_KEY_FOR_READS`` is set."""
     if settings.require_api_key_for_reads:
-        return _check_key(session, x_api_key)
+        name = _check_key(session, x_api_key)
+        request.state.api_key_name = name
+        return name
     return None
+
+
+def check_owner(session: Session, row, key_name: str, what: str) -> None:
+    """403 unless ``key_name`` created ``row`` (its ``owner_key``) or is an admin key."""
+    auth.check_owner(session=session, owner_key=getattr(row, "owner_key", None), key_name=key_name, what=what)
 
 
 WriteKey = Annotated[str, Depends(require_write_key)]

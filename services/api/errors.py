@@ -21,7 +21,15 @@ from sqlalchemy.exc import DataError, DBAPIError, InterfaceError, OperationalErr
 from starlette.exceptions import HTTPException
 
 from services.catalog.blobs.store import BlobNotFound
-from services.catalog.errors import CatalogError, Conflict, Invalid, NotAvailable, NotFound, TooLarge
+from services.catalog.errors import (
+    CatalogError,
+    Conflict,
+    Forbidden,
+    Invalid,
+    NotAvailable,
+    NotFound,
+    TooLarge,
+)
 
 log = logging.getLogger("fragcat.api")
 
@@ -32,7 +40,7 @@ try:  # psycopg's classes for "the server is up but this transaction lost a race
 except ImportError:  # pragma: no cover - SQLite-only installs
     _CONCURRENCY_ERRORS = ()
 
-STATUS = {NotFound: 404, Conflict: 409, Invalid: 422, TooLarge: 413, NotAvailable: 501}
+STATUS = {NotFound: 404, Conflict: 409, Invalid: 422, TooLarge: 413, NotAvailable: 501, Forbidden: 403}
 
 
 class ErrorDetail(BaseModel):

@@ -32,6 +32,12 @@ class Invalid(CatalogError):
     code = "invalid"
 
 
+class Forbidden(CatalogError):
+    """A valid key acting on another key's data without being an admin key (HTTP 403)."""
+
+    code = "forbidden"
+
+
 class TooLarge(CatalogError):
     """An upload above ``FRAGCAT_MAX_UPLOAD_BYTES`` (HTTP 413)."""
 

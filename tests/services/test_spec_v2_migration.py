@@ -65,12 +65,31 @@ def _v2_body(row: dict, fragment_id: int, table_id: int | None) -> dict:
     return out
 
 
-def _hazard_column(url: str, change: str) -> None:
+#: what today's app maps that revisions after 0003 add: jobs.hazard_study_id (0006), api_keys.is_admin
+#: and the owner_key columns (0007); and 0007's audit_log table
+TODAYS_COLUMNS = (
+    ("jobs", "hazard_study_id", "INTEGER"),
+    ("api_keys", "is_admin", "BOOLEAN NOT NULL DEFAULT false"),
+    ("fragments", "owner_key", "VARCHAR(100)"),
+    ("aero_databases", "owner_key", "VARCHAR(100)"),
+    ("ensembles", "owner_key", "VARCHAR(100)"),
+)
+
+
+def _todays_columns(url: str, add: bool) -> None:
+    """Add (or drop again) what today's app maps beyond revision 0003, so that it can write the
+    fixture's rows on the old schema; dropped before the upgrade, which adds them for real."""
     from sqlalchemy import create_engine, text
 
+    from services.catalog.models import Base
+
     engine = create_engine(url)
+    audit = Base.metadata.tables["audit_log"]
     with engine.begin() as conn:
-        conn.execute(text(f"ALTER TABLE jobs {change}"))
+        for table, column, kind in TODAYS_COLUMNS:
+            change = f"ADD COLUMN {column} {kind}" if add else f"DROP COLUMN {column}"
+            conn.execute(text(f"ALTER TABLE {table} {change}"))
+        (audit.create if add else audit.drop)(conn)
     engine.dispose()
 
 
@@ -96,11 +115,11 @@ def migrated(request, tmp_path_factory):
     app = None
     try:
         command.upgrade(cfg, PREVIOUS)
-        # Today's app makes the fixture's fragment and table on the old schema: its job rows
-        # map jobs.hazard_study_id (migration 0006), so the column is there for these requests
-        # and dropped again before the upgrade, which adds it for real (a reaper sweep in
-        # between logs a warning and sweeps again).
-        _hazard_column(url, "ADD COLUMN hazard_study_id INTEGER")
+        # Today's app makes the fixture's fragment and table on the old schema: its rows map
+        # columns of migrations 0006 and 0007, so they are there for these requests and dropped
+        # again before the upgrade, which adds them for real (a reaper sweep in between logs a
+        # warning and sweeps again).
+        _todays_columns(url, add=True)
         with session_scope(url) as s:
             key = create_key(session=s, name=f"migration-{uuid.uuid4().hex[:6]}")
         settings = Settings(database_url=url, blob_dir=tempfile.mkdtemp(prefix="fragcat-blobs-"),
@@ -136,7 +155,7 @@ def migrated(request, tmp_path_factory):
                 for j in row["batch_jobs"]:
                     s.add(Job(kind="ensemble_batch", input_hash=j["input_hash"], payload=j["payload"],
                               status="done", attempts=1, ensemble_id=e.id))
-        _hazard_column(url, "DROP COLUMN hazard_study_id")
+        _todays_columns(url, add=False)
         command.upgrade(cfg, "head")
 
         class M:
@@ -153,7 +172,9 @@ def migrated(request, tmp_path_factory):
 
         def rows():
             with session_scope(url) as s:
-                return {e.id: (copy.deepcopy(e.spec), e.input_hash) for e in s.scalars(select(Ensemble))}
+                # the columns, not the model: after the downgrade the table lacks 0007's owner_key
+                q = select(Ensemble.id, Ensemble.spec, Ensemble.input_hash)
+                return {i: (copy.deepcopy(spec), digest) for i, spec, digest in s.execute(q)}
 
         def jobs(ensemble_id):
             with session_scope(url) as s:

@@ -24,6 +24,7 @@ from services.api.deps import (
     SessionDep,
     SettingsDep,
     WriteKey,
+    check_owner,
 )
 from services.api.errors import ErrorBody
 from services.catalog.aero import service
@@ -98,7 +99,7 @@ def create_aero_database(
     runner: RunnerDep,
     settings: SettingsDep,
     background: BackgroundTasks,
-    _key: WriteKey,
+    key: WriteKey,
     fragment: FragmentDep,
 ) -> AeroDatabasePublic:
     row, created, job_ids = service.create_computed(
@@ -115,6 +116,8 @@ def create_aero_database(
         chunk_directions=settings.aero_chunk_directions,
         max_points=settings.max_table_points,
     )
+    if created:
+        row.owner_key = key
     return queued(
         AeroDatabasePublic.of,
         row,
@@ -142,7 +145,7 @@ async def import_aero_database(
     session: SessionDep,
     blobs: BlobsDep,
     settings: SettingsDep,
-    _key: WriteKey,
+    key: WriteKey,
     fragment: FragmentDep,
 ) -> AeroDatabasePublic:
     session.commit()  # no transaction (SQLite: no write lock) held while the upload streams in
@@ -172,6 +175,8 @@ async def import_aero_database(
         filename=filename,
         **overrides,
     )
+    if created:
+        row.owner_key = key
     out = AeroDatabasePublic.of(row)
     response.status_code = 201 if created else 200
     response.headers["Location"] = out.url
@@ -216,10 +221,11 @@ def delete_aero_database(
     fragment_id: Id,
     aero_database_id: Id,
     session: SessionDep,
-    _key: WriteKey,
+    key: WriteKey,
     force: Annotated[bool, Query(description="also delete the ensembles that use it")] = False,
 ) -> Response:
     row = service.get_database(session=session, fragment_id=fragment_id, aero_database_id=aero_database_id)
+    check_owner(session, row, key, f"coefficient table {row.id}")
     service.delete_database(session=session, row=row, force=force)
     return Response(status_code=204)
 

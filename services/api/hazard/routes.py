@@ -10,7 +10,16 @@ from fastapi import APIRouter, BackgroundTasks, Depends, Query, Response
 
 from fragmodel.hazard.criteria import HAZARDOUS_ENERGY_J
 from services.api.common import Id, Limit, Offset, queued
-from services.api.deps import BlobsDep, JsonBody, ReadAccess, RunnerDep, SessionDep, SettingsDep, WriteKey
+from services.api.deps import (
+    BlobsDep,
+    JsonBody,
+    ReadAccess,
+    RunnerDep,
+    SessionDep,
+    SettingsDep,
+    WriteKey,
+    check_owner,
+)
 from services.api.errors import ErrorBody
 from services.api.hazard.schemas import (
     HazardRankingPublic,
@@ -58,11 +67,13 @@ def create_hazard_study(
     runner: RunnerDep,
     settings: SettingsDep,
     background: BackgroundTasks,
-    _key: WriteKey,
+    key: WriteKey,
 ) -> HazardStudyPublic:
     row, created, job_ids = service.create_study(
         session=session, tree=body.tree(), max_members=settings.max_hazard_members
     )
+    if created:
+        row.owner_key = key
     return queued(
         HazardStudyPublic.of,
         row,
@@ -101,7 +112,8 @@ def get_hazard_study(_read: ReadAccess, study: StudyDep) -> HazardStudyPublic:
     responses=_404,
     summary="Delete a hazard study with its members and files (running batches stop)",
 )
-def delete_hazard_study(session: SessionDep, _key: WriteKey, study: StudyDep) -> Response:
+def delete_hazard_study(session: SessionDep, key: WriteKey, study: StudyDep) -> Response:
+    check_owner(session, study, key, f"hazard study {study.id}")
     service.delete_study(session=session, study=study)
     return Response(status_code=204)
 

@@ -49,4 +49,6 @@ class AeroDatabase(Base):
     #: science warnings counted per kind: ``[{"kind": ..., "count": ..., "message": ...}]``
     warnings: Mapped[list | None] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), server_default=func.now())
+    #: the name of the API key that created it (None: stored before migration 0007)
+    owner_key: Mapped[str | None] = mapped_column(String(100))
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime())

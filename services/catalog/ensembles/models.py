@@ -50,6 +50,8 @@ class Ensemble(Base):
     input_hash: Mapped[str] = mapped_column(String(64), unique=True)
     compute_time_s: Mapped[float] = mapped_column(Float, default=0.0)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), server_default=func.now(), index=True)
+    #: the name of the API key that created it (None: stored before migration 0007)
+    owner_key: Mapped[str | None] = mapped_column(String(100))
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     distance_p05_m: Mapped[float | None] = mapped_column(Float)
