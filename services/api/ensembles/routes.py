@@ -19,6 +19,7 @@ from services.api.deps import (
     SessionDep,
     SettingsDep,
     WriteKey,
+    check_owner,
 )
 from services.api.ensembles.schemas import (
     CataloguePublic,
@@ -81,7 +82,7 @@ def create_ensemble(
     runner: RunnerDep,
     settings: SettingsDep,
     background: BackgroundTasks,
-    _key: WriteKey,
+    key: WriteKey,
 ) -> EnsemblePublic:
     row, created, job_ids = creation.create_ensemble(
         session=session,
@@ -93,6 +94,8 @@ def create_ensemble(
         batch_size=settings.ensemble_batch_size,
         limits=EnsembleLimits.of(settings),
     )
+    if created:
+        row.owner_key = key
     if body.was_v1_body:
         _deprecated_v1_body(response)
     return queued(
@@ -134,7 +137,8 @@ def get_ensemble(_read: ReadAccess, ensemble: EnsembleDep) -> EnsemblePublic:
     responses=_404,
     summary="Delete an ensemble with its members (running batches stop)",
 )
-def delete_ensemble(session: SessionDep, _key: WriteKey, row: EnsembleDep) -> Response:
+def delete_ensemble(session: SessionDep, key: WriteKey, row: EnsembleDep) -> Response:
+    check_owner(session, row, key, f"ensemble {row.id}")
     creation.delete_ensemble(session=session, ensemble=row)
     return Response(status_code=204)
 
