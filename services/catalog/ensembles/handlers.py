@@ -30,7 +30,7 @@ from services.catalog.ensembles.summaries import (
     compute_summary,
     refresh_summary,
 )
-from services.catalog.jobs.context import JobContext
+from services.catalog.jobs.context import JobCancelled, JobContext
 from services.catalog.jobs.models import Job
 
 # fragmodel (geometry: trimesh and scipy; aero: numba; ensemble) is imported inside the functions that
@@ -98,15 +98,47 @@ def _plan_rest(ctx: JobContext, session: Session, ensemble: Ensemble, results, w
     )
 
 
+#: seconds of flight between two checks that the batch's job still exists (a deleted ensemble
+#: stops its running batches within about this long, plus one slice)
+CANCEL_CHECK_S = 1.0
+#: fewest and most members flown between two checks (two lane groups of the kernel; the most
+#: is a multiple of the kernel's 256-member calls, so large slices fly exactly as one call did)
+SLICE_MIN_MEMBERS = 64
+SLICE_MAX_MEMBERS = 4096
+
+
+def fly_in_slices(ctx: JobContext, spec: EnsembleSpec, indices: np.ndarray):
+    """``run_members`` over ``indices`` in slices of about :data:`CANCEL_CHECK_S` seconds each
+    (sized from the slices already flown), checking between slices that the job is still this
+    worker's (:meth:`JobContext.check_still_owned`: a deleted ensemble raises JobCancelled). A
+    member's result does not depend on the slicing (its own seed, its own integration)."""
+    from fragmodel.ensemble.results import MemberResults
+    from fragmodel.ensemble.run import run_members
+
+    parts = []
+    pos, size = 0, SLICE_MIN_MEMBERS
+    while True:
+        chunk = indices[pos : pos + size]
+        t = time.perf_counter()
+        parts.append(run_members(spec, indices=chunk, workers=1, progress=False))
+        per_member = (time.perf_counter() - t) / max(1, len(chunk))
+        pos += len(chunk)
+        if pos >= len(indices):
+            break
+        ctx.check_still_owned()
+        size = int(CANCEL_CHECK_S / max(per_member, 1e-9))
+        size = max(SLICE_MIN_MEMBERS, min(SLICE_MAX_MEMBERS, size // SLICE_MIN_MEMBERS * SLICE_MIN_MEMBERS))
+    return parts[0] if len(parts) == 1 else MemberResults.concat(parts)
+
+
 def run_batch(ctx: JobContext) -> list[int]:
     global _WARM
-    from fragmodel.ensemble.run import run_members
 
     p = ctx.payload
     with ctx.sessions() as session:
         ensemble = session.get(Ensemble, ctx.ensemble)
         if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble} no longer exists")
+            raise JobCancelled(f"ensemble {ctx.ensemble} was deleted before job {ctx.job_id} ran")
         spec = _spec(session, ctx, ensemble)
         queued = ensemble.status == "queued"
     if queued:  # visible progress; one transaction fewer for every later batch
@@ -117,11 +149,20 @@ def run_batch(ctx: JobContext) -> list[int]:
                 .values(status="running", started_at=utcnow())
             )
     t0 = time.perf_counter()
-    results = run_members(spec, indices=np.arange(p["start"], p["stop"]), workers=1, progress=False)
+    results = fly_in_slices(ctx, spec, np.arange(p["start"], p["stop"]))
     wall = time.perf_counter() - t0
     t_write = time.perf_counter()
     refresh_after = False
     with ctx.sessions.begin() as session:
+        # Before anything is written: KEY SHARE on the ensemble row (it does not block the other
+        # batches' inserts or their NO KEY UPDATE below, but a DELETE of the ensemble waits for
+        # this transaction, whose members it then deletes too). A row already gone: the ensemble
+        # was deleted while the members flew; nothing is written (no foreign-key error).
+        if session.scalar(
+            select(Ensemble.id).where(Ensemble.id == ctx.ensemble).with_for_update(read=True, key_share=True)
+        ) is None:
+            raise JobCancelled(f"ensemble {ctx.ensemble} was deleted while job {ctx.job_id} ran; "
+                               "its members are not stored")
         shas: list[str | None] = [None] * len(results)
         if results.histories is not None:
             shas = [
@@ -139,8 +180,8 @@ def run_batch(ctx: JobContext) -> list[int]:
         ensemble = session.scalar(
             select(Ensemble).where(Ensemble.id == ctx.ensemble).with_for_update(key_share=True)
         )
-        if ensemble is None:
-            raise ValueError(f"ensemble {ctx.ensemble} no longer exists")
+        if ensemble is None:  # not after the KEY SHARE lock above; kept for the type checker
+            raise JobCancelled(f"ensemble {ctx.ensemble} was deleted while job {ctx.job_id} ran")
         ctx.finish(session)
         follow_ups = _plan_rest(ctx, session, ensemble, results, wall) if p.get("plan_until") else []
         ensemble.n_done = ensemble.n_done + inserted

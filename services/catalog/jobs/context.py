@@ -15,6 +15,11 @@ class LeaseLost(Exception):
     """This worker no longer owns the job (its lease expired and another worker claimed it)."""
 
 
+class JobCancelled(Exception):
+    """The job's row is gone: its ensemble (or table, or study) was deleted while it ran. The
+    handler stops at once and writes nothing; the runner records nothing (there is no row)."""
+
+
 @dataclass
 class JobContext:
     """The job's row values, its attempt (the fencing token) and the stores a handler uses.
@@ -55,6 +60,19 @@ class JobContext:
         if self.ensemble_id is None:
             raise ValueError(f"job {self.job_id} ({self.kind}) names no ensemble")
         return self.ensemble_id
+
+    def check_still_owned(self) -> None:
+        """Between two pieces of a long computation: raise :class:`JobCancelled` when the job's
+        row is gone (its parent was deleted), :class:`LeaseLost` when another worker holds it;
+        else return (one indexed primary-key read)."""
+        with self.sessions() as session:
+            row = jobs.ownership(session=session, job_id=self.job_id)
+        if row is None:
+            raise JobCancelled(f"job {self.job_id} ({self.kind}) was deleted with its parent; stopped")
+        status, attempts = row
+        if status != "running" or attempts != self.attempt:
+            raise LeaseLost(f"job {self.job_id} attempt {self.attempt} lost its lease ({status}, "
+                            f"attempt {attempts})")
 
     def finish(self, session: Session, result_sha256: str | None = None) -> None:
         """Mark the job done inside the handler's result transaction, or raise LeaseLost."""

@@ -29,7 +29,7 @@ from services.catalog.db import configure_engines, session_factory
 from services.catalog.ensembles import handlers as ensemble_handlers
 from services.catalog.hazard import handlers as hazard_handlers
 from services.catalog.jobs import service as jobs
-from services.catalog.jobs.context import JobContext, LeaseLost
+from services.catalog.jobs.context import JobCancelled, JobContext, LeaseLost
 from services.catalog.jobs.models import Job
 from services.catalog.settings import Settings, get_settings
 
@@ -105,7 +105,7 @@ class Outcome:
 
     follow_ups: list[int] = field(default_factory=list)
     retry_in_s: float | None = None
-    status: str = "skipped"  # done | retry | failed | lease_lost | skipped (not claimable)
+    status: str = "skipped"  # done | retry | failed | lease_lost | cancelled | skipped (not claimable)
 
 
 def _sessions(settings: Settings) -> sessionmaker[Session]:
@@ -159,6 +159,9 @@ def execute_job(job_id: int, settings: Settings | None = None) -> Outcome:
     except LeaseLost as exc:
         log.warning("%s", exc)
         return Outcome(status="lease_lost")
+    except JobCancelled as exc:  # its parent was deleted: nothing to record, nothing to retry
+        log.info("%s", exc)
+        return Outcome(status="cancelled")
     except Exception as exc:  # recorded in the job row; never lost silently
         return _record_failure(ctx, exc, settings)
     finally:

@@ -265,6 +265,12 @@ def heartbeat(*, session: Session, job_id: int, attempt: int, lease_s: float) ->
     return _changed(result) == 1
 
 
+def ownership(*, session: Session, job_id: int) -> tuple[str, int] | None:
+    """``(status, attempts)`` of a job, or None when its row is gone (deleted with its parent)."""
+    row = session.execute(select(Job.status, Job.attempts).where(Job.id == job_id)).first()
+    return None if row is None else (str(row[0]), int(row[1]))
+
+
 def finish(*, session: Session, job_id: int, attempt: int, result_sha256: str | None = None) -> bool:
     """Mark the job done if this owner still holds it (same transaction as its results)."""
     result = session.execute(
