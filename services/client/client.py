@@ -182,11 +182,15 @@ class CatalogueClient:
         tags: Sequence[str] = (),
         notes: str | None = None,
         filename: str | None = None,
+        allow_implausible: bool = False,
     ) -> FragmentPublic:
-        """Upload a mesh (STL/OBJ/PLY path or bytes; ``filename`` gives the format for bytes).
+        """Upload a mesh (STL/OBJ/PLY path or bytes; ``filename`` gives the format for bytes) to
+        ``POST /fragments:upload``.
 
         The server computes the mass properties; the same mesh, unit and density again returns
-        the existing fragment, so this request is retried safely.
+        the existing fragment, so this request is retried safely. A fragment outside the plausible
+        mass, size and density (a mm mesh sent as ``length_unit="m"``, a density in g/cm^3) is
+        refused (:class:`ApiError` 422 naming the field) unless ``allow_implausible``.
         """
         if isinstance(mesh, bytes):
             data, fname = mesh, filename or "mesh.stl"
@@ -201,11 +205,12 @@ class CatalogueClient:
                 "material": material,
                 "tags": ",".join(tags) if tags else None,
                 "notes": notes,
+                "allow_implausible": "true" if allow_implausible else None,
             }
         )
         r = self.request(
             "POST",
-            "/fragments",
+            "/fragments:upload",
             idempotent=True,
             data=form,
             files={"mesh": (fname, data, "application/octet-stream")},
@@ -214,15 +219,17 @@ class CatalogueClient:
 
     def create_fragment(self, fragment: FragmentCreate | dict | None = None, **fields) -> FragmentPublic:
         """A fragment from its mass properties (SI): ``name``, ``mass_kg``, ``inertia_kg_m2`` (3x3
-        about the centre of mass), optional ``center_of_mass_m``, ``characteristic_length_m``, ..."""
+        about the centre of mass), optional ``center_of_mass_m``, ``characteristic_length_m``, ...;
+        ``allow_implausible=True`` overrides the server's plausibility check (422 otherwise)."""
         body = (
             fragment
             if isinstance(fragment, FragmentCreate)
             else FragmentCreate(**{**(fragment or {}), **fields})
         )
-        r = self.request(
-            "POST", "/fragments", idempotent=True, json=body.model_dump(mode="json", exclude_none=True)
-        )
+        payload = body.model_dump(mode="json", exclude_none=True)
+        if not payload.get("allow_implausible"):
+            payload.pop("allow_implausible", None)  # the default: the body older servers know
+        r = self.request("POST", "/fragments", idempotent=True, json=payload)
         return FragmentPublic.model_validate(r.json())
 
     create_fragment_from_mass_properties = create_fragment

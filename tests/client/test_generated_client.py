@@ -2,6 +2,11 @@
 build, install into a fresh virtual environment and run a workflow: create a fragment (mesh
 upload), a coefficient table and an ensemble, wait, read members and a figure (PNG bytes).
 
+The generated code is used exactly as generated: nothing in it is patched. (openapi-python-client
+0.29 could not generate an operation with two request content types, its bug #1451; the document
+gives each operation one: ``upload_fragment`` is the multipart mesh upload, ``create_fragment`` the
+JSON mass properties.)
+
 openapi-python-client 0.29 handles only JSON, text and ``application/octet-stream`` bodies, so the
 generator is told (its documented ``content_type_overrides`` setting) to read ``image/png`` and
 Parquet as bytes; the document itself declares them as binary strings. Takes ~30 s (most of it
@@ -29,6 +34,15 @@ content_type_overrides:
   application/x-netcdf: application/octet-stream
 """
 
+IMPORT_ALL = """
+import importlib, pkgutil
+import fragment_trajectory_catalogue_client as pkg
+names = [m.name for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".")]
+for name in names:
+    importlib.import_module(name)
+print(len(names))
+"""
+
 WORKFLOW = textwrap.dedent(
     """
     import json, sys, time
@@ -37,30 +51,48 @@ WORKFLOW = textwrap.dedent(
         create_aero_database, get_aero_database)
     from fragment_trajectory_catalogue_client.api.ensembles import (
         create_ensemble, get_ensemble, get_figure, list_members)
-    from fragment_trajectory_catalogue_client.api.fragments import create_fragment, get_fragment
+    from fragment_trajectory_catalogue_client.api.fragments import (
+        create_fragment, delete_fragment, get_fragment, upload_fragment)
     from fragment_trajectory_catalogue_client.models import (
-        AeroDatabaseCreate, CreateFragmentFilesBody, EnsembleCreate, ErrorBody)
-    from fragment_trajectory_catalogue_client.models.create_fragment_files_body_length_unit import (
-        CreateFragmentFilesBodyLengthUnit)
+        AeroDatabaseCreate, CreateFragmentBody, EnsembleCreate, ErrorBody, UploadFragmentBody,
+        UploadFragmentBodyLengthUnit)
     from fragment_trajectory_catalogue_client.types import File
 
     base, key, mesh = sys.argv[1:4]
     out = {}
     anon = Client(base_url=base)
-    denied = create_fragment.sync_detailed(client=anon, body=CreateFragmentFilesBody(
+    denied = upload_fragment.sync_detailed(client=anon, body=UploadFragmentBody(
         mesh=File(payload=open(mesh, "rb"), file_name="f.stl"),
-        length_unit=CreateFragmentFilesBodyLengthUnit.MM, density_kg_m3=7850.0))
+        length_unit=UploadFragmentBodyLengthUnit.MM, density_kg_m3=7850.0))
     out["anonymous_status"] = denied.status_code.value
     out["anonymous_error"] = denied.parsed.error.code if isinstance(denied.parsed, ErrorBody) else None
 
     c = AuthenticatedClient(base_url=base, token=key, prefix="", auth_header_name="X-API-Key", timeout=60)
-    r = create_fragment.sync_detailed(client=c, body=CreateFragmentFilesBody(
+    # a unit slip (the mm mesh sent as metres) is refused with the field named; the override passes
+    slip = upload_fragment.sync_detailed(client=c, body=UploadFragmentBody(
         mesh=File(payload=open(mesh, "rb"), file_name="rod-15mm.stl"),
-        length_unit=CreateFragmentFilesBodyLengthUnit.MM, density_kg_m3=7850.0, name="generated"))
+        length_unit=UploadFragmentBodyLengthUnit.M, density_kg_m3=7850.0))
+    out["slip"] = [slip.status_code.value, slip.parsed.error.field]
+    huge = upload_fragment.sync(client=c, body=UploadFragmentBody(
+        mesh=File(payload=open(mesh, "rb"), file_name="rod-15mm.stl"),
+        length_unit=UploadFragmentBodyLengthUnit.M, density_kg_m3=7850.0, allow_implausible=True))
+    out["huge_kg"] = huge.mass_kg
+    out["huge_deleted"] = delete_fragment.sync_detailed(huge.id, client=c).status_code.value
+
+    r = upload_fragment.sync_detailed(client=c, body=UploadFragmentBody(
+        mesh=File(payload=open(mesh, "rb"), file_name="rod-15mm.stl"),
+        length_unit=UploadFragmentBodyLengthUnit.MM, density_kg_m3=7850.0, name="generated",
+        material="steel", tags="generated,rod"))
     out["fragment_status"] = r.status_code.value
     frag = r.parsed
     out["mass_kg"] = frag.mass_kg
     out["fragment_name"] = get_fragment.sync(frag.id, client=c).name
+    out["fragment_tags"] = list(frag.tags)
+
+    by_mass = create_fragment.sync_detailed(client=c, body=CreateFragmentBody.from_dict({
+        "name": "generated-by-mass", "mass_kg": 0.02, "characteristic_length_m": 0.03,
+        "inertia_kg_m2": [[2e-6, 0, 0], [0, 3e-6, 0], [0, 0, 4e-6]]}))
+    out["by_mass"] = [by_mass.status_code.value, by_mass.parsed.source]
 
     table = create_aero_database.sync(frag.id, client=c, body=AeroDatabaseCreate.from_dict(
         {"mach": [3.0], "step_deg": 30.0}))
@@ -122,21 +154,6 @@ WORKFLOW = textwrap.dedent(
 )
 
 
-def _work_around_unset_import(root) -> set[str]:
-    """openapi-python-client 0.29 bug (issue #1451, fix proposed in PR #1478): an operation whose
-    REQUIRED request body has several content types (POST /fragments: multipart mesh upload or
-    JSON mass properties) is annotated ``| Unset = UNSET`` without importing ``Unset``, so the
-    module fails with NameError. The document is right (the body is required); add the import to
-    exactly the modules that use the name without importing it, and return their names."""
-    patched = set()
-    for path in root.rglob("api/**/*.py"):
-        text = path.read_text()
-        if "| Unset" in text and "import Unset" not in text and ", Unset" not in text:
-            path.write_text(text.replace("from ...types import ", "from ...types import Unset, ", 1))
-            patched.add(path.name)
-    return patched
-
-
 @pytest.fixture
 def server(embedded):
     return embedded  # the shared embedded server of tests/client/conftest.py
@@ -173,8 +190,9 @@ def test_generated_client_builds_installs_and_works(server, tmp_path):
     )
     assert gen.returncode == 0, gen.stdout + gen.stderr
     assert "Warning" not in gen.stdout, f"the generator dropped parts of the API:\n{gen.stdout}"
-    patched = _work_around_unset_import(tmp_path / "gen")
-    assert patched <= {"create_fragment.py"}, f"generator bug #1451 hit more operations: {patched}"
+    # used exactly as generated: every generated module must at least import (a name used without
+    # its import, as generator bug #1451 emitted for an operation with two body content types,
+    # fails here with the module named, before the workflow)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     pip = subprocess.run(
@@ -190,6 +208,11 @@ def test_generated_client_builds_installs_and_works(server, tmp_path):
         timeout=300,
     )
     assert pip.returncode == 0, f"the generated client does not install:\n{pip.stdout}\n{pip.stderr}"
+    imported = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", IMPORT_ALL], capture_output=True, text=True, timeout=120
+    )
+    assert imported.returncode == 0, f"a generated module does not import as generated:\n{imported.stderr}"
+    assert int(imported.stdout.split()[-1]) > 30, imported.stdout
     mesh = REPO / "examples" / "manifest" / "meshes" / "rod-15mm.stl"
     run = subprocess.run(
         [str(venv / "bin" / "python"), "-c", WORKFLOW, server.url, server.key, str(mesh)],
@@ -200,7 +223,11 @@ def test_generated_client_builds_installs_and_works(server, tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])
     assert out["anonymous_status"] == 401 and out["anonymous_error"] == "unauthorized", out
+    assert out["slip"] == [422, "length_unit"] and out["huge_deleted"] == 204, out
+    assert out["huge_kg"] > 1e3 * out["mass_kg"], out  # what was asked: coordinates read as metres
     assert out["fragment_status"] == 201 and out["fragment_name"] == "generated", out
+    assert out["fragment_tags"] == ["generated", "rod"], out
+    assert out["by_mass"] == [201, "mass_properties"], out
     assert out["table_status"] == "ready" and out["ensemble_status"] == "done" and out["n_done"] == 6, out
     assert out["members"] == list(range(6)) and all(d > 0 for d in out["distance_m"]), out
     assert out["stop_speed"] == 1500.0 and out["stations"] == [5.0] and out["method"] == "rk4", out

@@ -69,11 +69,50 @@ def test_operation_ids_short_unique_and_named_after_the_function(doc):
         ): "get_coefficients",
         ("post", "/ensembles"): "create_ensemble",
         ("post", "/fragments"): "create_fragment",
+        ("post", "/fragments:upload"): "upload_fragment",
         ("get", "/ensembles/{ensemble_id}/figures/{name}.png"): "get_figure",
         ("get", "/catalogue/summary"): "catalogue_summary",
     }
     for (method, path), oid in expected.items():
         assert doc["paths"][path][method]["operationId"] == oid
+
+
+def test_one_request_content_type_per_operation(doc):
+    """openapi-python-client 0.29 emits an operation with two request content types without
+    importing ``Unset`` (its bug #1451): each operation documents exactly one. The mesh upload is
+    ``POST /fragments:upload`` (multipart), the mass properties ``POST /fragments`` (JSON); the
+    latter's description says that a multipart upload is still accepted there."""
+    for path, method, op in _ops(doc):
+        content = (op.get("requestBody") or {}).get("content", {})
+        assert len(content) <= 1, f"{method} {path} documents {sorted(content)}"
+    create = doc["paths"]["/fragments"]["post"]
+    upload = doc["paths"]["/fragments:upload"]["post"]
+    assert list(create["requestBody"]["content"]) == ["application/json"]
+    assert list(upload["requestBody"]["content"]) == ["multipart/form-data"]
+    assert "multipart/form-data" in create["description"] and "still accepted" in create["description"]
+    form = upload["requestBody"]["content"]["multipart/form-data"]["schema"]
+    assert form["properties"]["allow_implausible"]["type"] == "boolean"
+    assert "allow_implausible" in create["requestBody"]["content"]["application/json"]["schema"]["properties"]
+
+
+def test_the_upload_form_and_the_json_body_share_their_limits(doc):
+    def body(path: str, media: str) -> dict:
+        return doc["paths"][path]["post"]["requestBody"]["content"][media]["schema"]
+
+    json_props = body("/fragments", "application/json")["properties"]
+    form = body("/fragments:upload", "multipart/form-data")
+
+    def max_length(prop: dict) -> int:
+        for alt in [prop, *prop.get("anyOf", [])]:
+            if "maxLength" in alt:
+                return alt["maxLength"]
+        raise AssertionError(prop)
+
+    for field in ("name", "material", "notes"):
+        assert max_length(form["properties"][field]) == max_length(json_props[field]), field
+    tags = json_props["tags"]
+    assert f"at most {tags['maxItems']}" in form["properties"]["tags"]["description"]
+    assert f"1-{tags['items']['maxLength']}" in form["properties"]["tags"]["description"]
 
 
 def test_binary_and_text_bodies_are_declared(doc):

@@ -12,7 +12,16 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from services.api.common import Limit, Offset
-from services.api.deps import BlobsDep, FragmentDep, JsonBody, ReadAccess, SessionDep, SettingsDep, WriteKey
+from services.api.deps import (
+    BlobsDep,
+    FragmentDep,
+    JsonBody,
+    ReadAccess,
+    SessionDep,
+    SettingsDep,
+    WriteKey,
+    check_owner,
+)
 from services.api.errors import ErrorBody
 from services.api.fragments.schemas import (
     FragmentCreate,
@@ -36,7 +45,13 @@ router = APIRouter(prefix="/fragments", tags=["fragments"])
 _JSON_BODY = {
     "requestBody": {
         "required": True,
-        "content": {"application/json": {"schema": FragmentCreate.model_json_schema()}},
+        # untitled, so that generators name it after the operation (CreateFragmentBody), as the
+        # upload's form (UploadFragmentBody)
+        "content": {
+            "application/json": {
+                "schema": {k: v for k, v in FragmentCreate.model_json_schema().items() if k != "title"}
+            }
+        },
     }
 }
 _UPLOAD_BODY = {
@@ -118,8 +133,10 @@ async def _from_json(request: Request, session: Session) -> tuple[Fragment, bool
     )
 
 
-def _created(response: Response, row: Fragment, created: bool) -> FragmentPublic:
-    if not created:
+def _created(response: Response, row: Fragment, created: bool, key: str) -> FragmentPublic:
+    if created:
+        row.owner_key = key  # committed with the request's session
+    else:
         response.status_code = 200
     response.headers["Location"] = f"/fragments/{row.id}"
     return FragmentPublic.of(row)
@@ -144,7 +161,7 @@ async def create_fragment(
     session: SessionDep,
     blobs: BlobsDep,
     settings: SettingsDep,
-    _key: WriteKey,
+    key: WriteKey,
 ) -> FragmentPublic:
     """Store the given mass properties (SI units). 201 for a new fragment, 200 with the existing
     one for a repeat; 422 naming the field for an implausible fragment (a unit slip) unless
@@ -168,7 +185,7 @@ async def create_fragment(
             "POST /fragments takes application/json (mass properties); a mesh upload is "
             f"multipart/form-data to POST /fragments:upload; not {ctype or 'no content type'}",
         )
-    return _created(response, row, created)
+    return _created(response, row, created, key)
 
 
 @router.post(
@@ -185,7 +202,7 @@ async def upload_fragment(
     session: SessionDep,
     blobs: BlobsDep,
     settings: SettingsDep,
-    _key: WriteKey,
+    key: WriteKey,
 ) -> FragmentPublic:
     """Multipart form: the ``mesh`` file (STL, OBJ or PLY; at most ``FRAGCAT_MAX_MESH_FACES``
     faces, 413 above, counted before any geometry runs), ``length_unit``, ``density_kg_m3`` and
@@ -203,7 +220,7 @@ async def upload_fragment(
             f"properties are application/json to POST /fragments; not {ctype or 'no content type'}",
         )
     row, created = await _from_mesh_form(request, session, blobs, settings)
-    return _created(response, row, created)
+    return _created(response, row, created, key)
 
 
 def _brief(exc: Exception) -> str:
@@ -290,8 +307,9 @@ def get_mesh(session: SessionDep, blobs: BlobsDep, _read: ReadAccess, row: Fragm
     dependencies=[JsonBody],
 )
 def update_fragment(
-    fragment_in: FragmentUpdate, session: SessionDep, _key: WriteKey, row: FragmentDep
+    fragment_in: FragmentUpdate, session: SessionDep, key: WriteKey, row: FragmentDep
 ) -> FragmentPublic:
+    check_owner(session, row, key, f"fragment {row.id}")
     row = service.update_fragment(session=session, fragment=row, **fragment_in.model_dump(exclude_unset=True))
     return FragmentPublic.of(row)
 
@@ -304,9 +322,10 @@ def update_fragment(
 )
 def delete_fragment(
     session: SessionDep,
-    _key: WriteKey,
+    key: WriteKey,
     row: FragmentDep,
     force: Annotated[bool, Query(description="also delete its aero databases and ensembles")] = False,
 ) -> Response:
+    check_owner(session, row, key, f"fragment {row.id}")
     service.delete_fragment(session=session, fragment=row, force=force)
     return Response(status_code=204)
