@@ -337,15 +337,31 @@ def catalogue_summary(
     mass_max_kg: float | None = None,
     tag: str | None = None,
     material: str | None = None,
+    scenario: str | None = None,
     offset: int = 0,
     limit: int = 50,
 ) -> tuple[list[tuple[Fragment, Ensemble | None]], int]:
-    """One row per fragment with its latest ensemble that has members (or None)."""
+    """One row per fragment with its latest ensemble that has members (or None).
+
+    ``scenario``: a key of :func:`services.catalog.scenarios.scenario_key`; each fragment's latest
+    ensemble *of that scenario* (launch, stop, environment, aero kind), and only the fragments that
+    have one, so that a ranking compares like with like. The key is computed from each stored spec
+    (one pass over the ensembles with members, their ``spec`` column only: no stored key column)."""
     from services.catalog.fragments.models import FragmentTag
 
+    with_members = [Ensemble.n_done > 0]
+    if scenario is not None:
+        from services.catalog.scenarios import scenario_key
+
+        ids = [
+            eid
+            for eid, spec in session.execute(select(Ensemble.id, Ensemble.spec).where(Ensemble.n_done > 0))
+            if scenario_key(spec) == scenario
+        ]
+        with_members.append(Ensemble.id.in_(ids))
     latest = (
         select(Ensemble.fragment_id, func.max(Ensemble.id).label("ensemble_id"))
-        .where(Ensemble.n_done > 0)
+        .where(*with_members)
         .group_by(Ensemble.fragment_id)
         .subquery()
     )
@@ -367,6 +383,8 @@ def catalogue_summary(
         cond.append(func.lower(Fragment.material) == material.lower())
     if tag is not None:
         cond.append(Fragment.id.in_(select(FragmentTag.fragment_id).where(FragmentTag.tag == tag)))
+    if scenario is not None:
+        cond.append(Ensemble.id.is_not(None))
     q = q.where(*cond)
     count = session.scalar(select(func.count()).select_from(q.subquery()))
     rows = session.execute(q.order_by(Fragment.id).offset(offset).limit(limit)).all()
