@@ -11,7 +11,10 @@ A **manifest** is a CSV file with one row per fragment (header names, any order)
   (m, cm, mm or in), **or** mass properties: ``mass_kg`` and ``inertia_kg_m2`` (9 numbers, row
   by row, or 3 for a diagonal tensor, about the centre of mass, separated by spaces or ``;``),
   optional ``characteristic_length_m``;
-* ``density_kg_m3``, or ``material`` with a known density (:data:`MATERIALS`); a mesh needs one;
+* ``density_kg_m3``, or ``material`` with a known density (:data:`MATERIALS`, the library's one
+  table :data:`fragmodel.geometry.plausibility.MATERIALS`: steel 7800 kg/m^3); a mesh needs one;
+* ``allow_implausible`` (true/false): the explicit override of the plausibility check for the row
+  (``--allow-implausible`` does it for every row), sent to the API as ``allow_implausible``;
 * ``tags``: separated by ``;`` or spaces; ``notes``: free text;
 * per-row overrides: ``n`` (members), ``speed_m_s`` (initial speed; the template's direction),
   ``stop`` (``key=value`` pairs separated by ``;``, keys of the ``[stop]`` section).
@@ -37,7 +40,24 @@ twice. The ids found are written to ``MANIFEST.csv.fragcat.json`` beside the man
 The whole manifest is validated before anything is sent (missing or unreadable file, a refused
 mesh, a bad unit, density, number, override or duplicate name), and every bad row is reported
 at once (``file:row: column: reason``), exit status 2, unless ``--skip-bad-rows`` submits the
-good ones. Progress per stage: tqdm bars on a terminal, plain log lines otherwise.
+good ones. Every row is checked for a unit slip first (:mod:`fragmodel.geometry.plausibility`:
+the density against its material and the plausible range, the mass and characteristic length
+from the mesh or the mass properties), reported like the other problems on the column to fix.
+Progress per stage: tqdm bars on a terminal, plain log lines otherwise.
+
+**Warnings** reach every output: ``submit`` says before anything flies which rows leave the
+table's Mach range (``flight_outside_table_mach``), and ``submit``, ``status`` and ``fetch``
+(human and ``--json``) give every science warning the catalogue stored for the tables and
+ensembles (``mach_clamped``, ``members_failed``, ``max_steps``, ``station_not_reached``,
+``stop_distance_not_reached``, ``tumbling_not_classified`` and the table's own kinds).
+``fetch`` writes ``statistics.csv`` (:data:`STAT_COLUMNS`: one row per fragment and ensemble, the
+angular speeds in deg/s, the scenario and the warnings with a member count per kind),
+``drift.csv`` (:data:`DRIFT_COLUMNS`: one row per fragment, ensemble and drift station: mean,
+median, p95 and max lateral drift of the members that reached it, and how many did) and the
+cross-fragment figures, whose captions (and ``figures/catalogue/captions.txt``) name the
+scenarios mixed and the warnings. CSV text cells that a spreadsheet would run as a formula get a
+leading ``'``; manifest names become safe file names (:func:`safe_stem`), nothing is written
+outside ``--out``; control characters in names are escaped on the terminal.
 """
 
 from __future__ import annotations
@@ -52,20 +72,18 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-#: Densities of the ``material`` column, kg/m^3 (room temperature handbook values).
-MATERIALS = {
-    "steel": 7850.0,
-    "mild_steel": 7850.0,
-    "stainless_steel": 8000.0,
-    "iron": 7870.0,
-    "aluminium": 2700.0,
-    "aluminum": 2700.0,
-    "copper": 8960.0,
-    "brass": 8500.0,
-    "titanium": 4510.0,
-    "tungsten": 19300.0,
-    "lead": 11340.0,
-}
+
+def __getattr__(name: str):
+    """``MATERIALS``: the densities of the ``material`` column, kg/m^3, which are the project's
+    one materials table :data:`fragmodel.geometry.plausibility.MATERIALS` (steel 7800, the
+    report's); imported on first use, so that ``fragcat --help`` loads no science code."""
+    if name == "MATERIALS":
+        from fragmodel.geometry.plausibility import MATERIALS
+
+        return MATERIALS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 LENGTH_UNITS = ("m", "cm", "mm", "in")
 COLUMNS = (
     "name",
@@ -81,14 +99,19 @@ COLUMNS = (
     "n",
     "speed_m_s",
     "stop",
+    "allow_implausible",
 )
+#: values of the ``allow_implausible`` column that turn the plausibility check off for the row
+TRUE_WORDS = ("1", "true", "yes", "y")
 STOP_KEYS = ("horizontal_speed_m_s", "speed_m_s", "distance_m", "ground", "time_s")
-#: The template used without ``--template``: a coarse Newtonian table at Mach 3 and 5 and 50
-#: members flown until the horizontal speed falls to 1 km/s, drift stations every 10 m.
+#: The template used without ``--template``: a coarse Newtonian table from Mach 2 to 8 (the
+#: flights go from Mach 7.3, 2.5 km/s at 298 K, down to the stop at 1 km/s, Mach 2.9: inside the
+#: table, no load is extrapolated) and 50 members flown until the horizontal speed falls to
+#: 1 km/s, drift stations every 10 m.
 DEFAULT_TEMPLATE = """
 [aero]
 method = "newtonian"
-mach = [3.0, 5.0]
+mach = [2.0, 3.0, 5.0, 8.0]
 step_deg = 10.0
 
 [initial]
@@ -155,6 +178,7 @@ class Row:
     n: int | None = None
     speed_m_s: float | None = None
     stop: dict = field(default_factory=dict)
+    allow_implausible: bool = False  # the explicit override of the plausibility check, sent to the API
 
 
 @dataclass
@@ -283,11 +307,41 @@ def _numbers(text: str) -> list[str]:
     return [t for t in text.replace(";", " ").replace(",", " ").split() if t]
 
 
+def _plausible(row: Row, problems: list, where, *, mass_kg=None, length_m=None, unit=None) -> None:
+    """:func:`fragmodel.geometry.plausibility.check_fragment` on a row (unless it is allowed):
+    a unit slip becomes a problem on the column to fix (``length_unit``, ``density_kg_m3`` or
+    ``material``, ``mass_kg``, ``characteristic_length_m``)."""
+    from fragmodel.geometry.plausibility import ImplausibleFragment, check_fragment
+
+    try:
+        check_fragment(
+            mass_kg=mass_kg,
+            characteristic_length_m=length_m,
+            density_kg_m3=row.density_kg_m3,
+            material=row.material,
+            length_unit=unit,
+            allow_implausible=row.allow_implausible,
+        )
+    except ImplausibleFragment as exc:
+        problems.append(
+            where(
+                exc.field,
+                str(exc).replace("--allow-implausible on the command line", "--allow-implausible"),
+            )
+        )
+
+
 def read_manifest(
-    path: str | Path, template: Template, *, check_meshes: bool = True
+    path: str | Path, template: Template, *, check_meshes: bool = True, allow_implausible: bool = False
 ) -> tuple[list[Row], list[Problem]]:
-    """Validate every row; returns ``(good rows, problems)`` (nothing is sent)."""
-    from fragmodel.geometry import MeshError, load_mesh
+    """Validate every row; returns ``(good rows, problems)`` (nothing is sent).
+
+    Every row's fragment is checked for plausibility (a unit slip: density against its material
+    and the plausible range, mass and characteristic length, from the mesh or the mass
+    properties; :mod:`fragmodel.geometry.plausibility`) unless ``allow_implausible`` (the
+    ``--allow-implausible`` flag) or the row's ``allow_implausible`` column says otherwise."""
+    from fragmodel.geometry import MeshError, characteristic_length, load_mesh
+    from fragmodel.geometry.plausibility import MATERIALS, material_density
 
     path = Path(path)
     fname = str(path)
@@ -337,12 +391,18 @@ def read_manifest(
             if len(t) > 64 or not all(c.isalnum() or c in "_.:+-" for c in t):
                 problems.append(where("tags", f"tag {t!r}: use 1-64 letters, digits or _ . : + -"))
         row.notes = vals.get("notes") or None
+        flag = vals.get("allow_implausible", "").lower()
+        if flag and flag not in TRUE_WORDS + ("0", "false", "no", "n"):
+            problems.append(
+                where("allow_implausible", f"use true or false, got {vals['allow_implausible']!r}")
+            )
+        row.allow_implausible = allow_implausible or flag in TRUE_WORDS
         material = vals.get("material") or None
         row.material = material
         if vals.get("density_kg_m3"):
             row.density_kg_m3 = _float(vals["density_kg_m3"], "density_kg_m3", problems, where)
         elif material:
-            row.density_kg_m3 = MATERIALS.get(material.lower().replace(" ", "_"))
+            row.density_kg_m3 = material_density(material)
         mesh = vals.get("mesh", "")
         if mesh:
             if vals.get("mass_kg") or vals.get("inertia_kg_m2"):
@@ -370,9 +430,21 @@ def read_manifest(
                 problems.append(where("mesh", f"no such file: {p}"))
             elif check_meshes and unit in LENGTH_UNITS:
                 try:
-                    load_mesh(p, unit)
+                    loaded = load_mesh(p, unit)
                 except MeshError as exc:
                     problems.append(where("mesh", str(exc)))
+                else:
+                    if row.density_kg_m3 is not None:
+                        _plausible(
+                            row,
+                            problems,
+                            where,
+                            mass_kg=float(loaded.mesh.volume) * row.density_kg_m3,
+                            length_m=characteristic_length(loaded.mesh),
+                            unit=unit,
+                        )
+            elif row.density_kg_m3 is not None:
+                _plausible(row, problems, where)
         elif vals.get("mass_kg") or vals.get("inertia_kg_m2"):
             mass = _float(vals.get("mass_kg", "") or "nan", "mass_kg", problems, where)
             nums = _numbers(vals.get("inertia_kg_m2", ""))
@@ -409,6 +481,8 @@ def read_manifest(
                     )
                 )
             row.mass = {"mass_kg": mass, "inertia_kg_m2": inertia, "characteristic_length_m": length}
+            if mass is not None:
+                _plausible(row, problems, where, mass_kg=mass, length_m=length)
         else:
             problems.append(where("mesh", "give a mesh file (with length_unit) or mass_kg and inertia_kg_m2"))
         if vals.get("n"):
@@ -490,7 +564,9 @@ class Stage:
             self.log(f"{name}: {total} to do")
 
     def log(self, msg: str) -> None:
-        print(f"fragcat: {msg}", file=self.stream, flush=True)
+        from services.api.query import terminal_safe
+
+        print(terminal_safe(f"fragcat: {msg}"), file=self.stream, flush=True)
 
     def update(self, n: int = 1, note: str = "") -> None:
         self.set(self.done + n, note)
@@ -500,7 +576,9 @@ class Stage:
         if self._bar is not None:
             self._bar.n = done
             if note:
-                self._bar.set_postfix_str(note[:40])
+                from services.api.query import terminal_safe
+
+                self._bar.set_postfix_str(terminal_safe(note)[:40])
             self._bar.refresh()
             return
         step = max(1, self.total // 20)
@@ -517,7 +595,49 @@ class Stage:
 # ------------------------------------------------------------------------------ submit
 
 
+def _fragment_allowed(client, row: Row):
+    """POST /fragments with ``allow_implausible: true`` (the row's explicit override): the client's
+    create methods do not take that field yet, so the request is built here, as they build it."""
+    from services.api.fragments.schemas import FragmentPublic
+
+    if row.mesh_path is not None:
+        form = {
+            "length_unit": row.length_unit,
+            "density_kg_m3": repr(float(row.density_kg_m3 or 0.0)),
+            "name": row.name,
+            "material": row.material,
+            "tags": ",".join(row.tags) if row.tags else None,
+            "notes": row.notes,
+            "allow_implausible": "true",
+        }
+        r = client.request(
+            "POST",
+            "/fragments",
+            idempotent=True,
+            data={k: v for k, v in form.items() if v is not None},
+            files={"mesh": (row.mesh_path.name, row.mesh_path.read_bytes(), "application/octet-stream")},
+        )
+        return FragmentPublic.model_validate(r.json())
+    mass = row.mass or {}
+    body = {
+        "name": row.name,
+        "mass_kg": mass.get("mass_kg"),
+        "inertia_kg_m2": mass.get("inertia_kg_m2"),
+        "characteristic_length_m": mass.get("characteristic_length_m"),
+        "density_kg_m3": row.density_kg_m3,
+        "material": row.material,
+        "tags": row.tags,
+        "notes": row.notes,
+        "allow_implausible": True,
+    }
+    json_body = {k: v for k, v in body.items() if v is not None}
+    r = client.request("POST", "/fragments", idempotent=True, json=json_body)
+    return FragmentPublic.model_validate(r.json())
+
+
 def _fragment(client, row: Row):
+    if row.allow_implausible:
+        return _fragment_allowed(client, row)
     if row.mesh_path is not None:
         return client.create_fragment_from_mesh(
             row.mesh_path,
@@ -587,6 +707,53 @@ def check_overrides(template: Template, row: Row, fname: str) -> list[Problem]:
     return problems
 
 
+def flight_mach_range(tree: dict) -> tuple[float, float | None, float]:
+    """``(launch Mach, stop Mach or None, speed of sound m/s)`` of an ensemble tree: the launch
+    speed and the stop speed (``stop.horizontal_speed_m_s`` or ``stop.speed_m_s``; None with only a
+    time, distance or ground stop) over the speed of sound at the start (the constant
+    atmosphere's temperature, or the standard atmosphere's at ``start_altitude_m``)."""
+    env = tree.get("environment") or {}
+    if env.get("atmosphere", "constant") == "constant":
+        temperature = float(env.get("temperature_k", 298.0))
+    else:  # US-1976 troposphere lapse rate, isothermal above 11 km
+        temperature = 288.15 - 0.0065 * min(max(float(env.get("start_altitude_m", 0.0)), 0.0), 11000.0)
+    a = math.sqrt(float(env.get("gamma", 1.4)) * float(env.get("gas_constant_j_kg_k", 287.097)) * temperature)
+    v = (tree.get("initial") or {}).get("velocity_m_s") or [2500.0, 0.0, 0.0]
+    stop = tree.get("stop") or {}
+    v_stop = stop.get("horizontal_speed_m_s") or stop.get("speed_m_s")
+    return math.sqrt(sum(float(x) ** 2 for x in v)) / a, (float(v_stop) / a if v_stop else None), a
+
+
+def flight_mach_warnings(template: Template, rows: list[Row]) -> list[dict]:
+    """Before anything flies: the rows whose flights leave the template's table Mach range
+    (``[aero] mach``), kind ``flight_outside_table_mach``, in the shape of :func:`warnings_report`.
+    Once flown, the same flights carry the ensemble warning ``mach_clamped``."""
+    mach = (template.table or {}).get("mach") or []
+    if len(set(mach)) < 2:  # no table, or one Mach: used at every Mach unchanged (report 3.2.2), no clamp
+        return []
+    lo, hi = min(mach), max(mach)
+    out = []
+    for row in rows:
+        for e in template.ensembles:
+            m0, m_stop, a = flight_mach_range(_override(e, row))
+            if m0 <= hi * (1 + 1e-9) and (m_stop is None or m_stop >= lo * (1 - 1e-9)):
+                continue
+            to = f" to Mach {m_stop:.3g} (the stop speed)" if m_stop is not None else ""
+            out.append(
+                {
+                    "name": row.name,
+                    "ensemble": e["label"],
+                    "ensemble_id": None,
+                    "kind": "flight_outside_table_mach",
+                    "count": None,
+                    "message": f"flies from Mach {m0:.3g} (speed of sound {a:.4g} m/s){to}, outside the "
+                    f"table's Mach range [{lo:g}, {hi:g}] ([aero] mach of the template): the loads "
+                    "there will be the table's end values (extrapolated, not computed); widen [aero] mach",
+                }
+            )
+    return out
+
+
 def ensemble_bodies(template: Template, row: Row, fragment_id: int, table_id: int | None) -> list[dict]:
     """The POST /ensembles bodies of one row (the template's trees with the row's overrides)."""
     out = []
@@ -612,16 +779,20 @@ def submit(
     tty: bool | None = None,
     stream=None,
     timeout_s: float = 3600.0,
+    allow_implausible: bool = False,
 ) -> dict:
-    """Validate, then submit every row; returns the report (``rows``, ``problems``, ``failed``).
+    """Validate, then submit every row; returns the report (``rows``, ``problems``, ``failed``,
+    ``warnings``: the science warnings of every table and ensemble, see :func:`warnings_report`).
 
     Raises :class:`ManifestError` when rows are bad and ``skip_bad_rows`` is false (nothing sent).
+    ``allow_implausible``: the explicit override of the plausibility check for every row (and
+    ``allow_implausible: true`` sent to the API), as the row's own ``allow_implausible`` column.
     """
     from services.client.errors import ApiError, AuthError
 
     stream = stream or sys.stderr
     check = Stage("validate", 1, tty=tty, stream=stream)
-    rows, problems = read_manifest(manifest, template)
+    rows, problems = read_manifest(manifest, template, allow_implausible=allow_implausible)
     check.set(1, f"{len(rows)} good, {len(problems)} problem(s)")
     check.close()
     if problems and not skip_bad_rows:
@@ -719,7 +890,41 @@ def submit(
         "rows": state["rows"],
         "problems": [str(p) for p in problems],
         "failed": failed,
+        "warnings": flight_mach_warnings(template, rows) + warnings_report(client, state),
     }
+
+
+def warnings_report(client, state: dict) -> list[dict]:
+    """Every science warning of a submission's tables and ensembles, as stored by the catalogue
+    (``EnsemblePublic.warnings``, ``AeroDatabasePublic.warnings``): one dict per warning with
+    ``name``, ``ensemble`` (the label; None for a table's own warning before its ensembles have
+    members), ``ensemble_id``, ``kind``, ``count`` (members), ``message`` and the stored extras."""
+    out: list[dict] = []
+    for name, r in sorted(state["rows"].items(), key=lambda kv: kv[1].get("line", 0)):
+        ens = r.get("ensembles") or {}
+        seen_table = False
+        for label, eid in ens.items():
+            e = client.get_ensemble(eid)
+            for w in e.warnings or []:
+                seen_table = seen_table or w.get("source") == "aero_database"
+                out.append({"name": name, "ensemble": label, "ensemble_id": eid, **w})
+        if r.get("aero_database_id") is not None and not seen_table:
+            t = client.get_aero_database(r["fragment_id"], r["aero_database_id"])
+            for w in t.warnings or []:
+                where = {"name": name, "ensemble": None, "ensemble_id": None}
+                out.append({**where, **w, "source": "aero_database"})
+    return out
+
+
+def warning_lines(warnings: list[dict]) -> list[str]:
+    """The warnings of :func:`warnings_report` as lines for a terminal (control characters escaped)."""
+    from services.api.query import terminal_safe, warning_kind
+
+    return [
+        terminal_safe(f"warning: {w['name']}" + (f" {w['ensemble']}" if w.get("ensemble") else " (table)")
+                      + f": {warning_kind(w)}: {w.get('message', '')}")
+        for w in warnings
+    ]
 
 
 def wait_ensembles(client, state: dict, *, tty=None, stream=None, timeout_s=3600.0, failed=None) -> None:
@@ -777,11 +982,15 @@ def status(client, manifest) -> list[dict]:
             "n_requested": None,
             "distance_p50_m": None,
             "error": r.get("error"),
+            "warnings": [],
+            "warning_kinds": [],
         }
         if r.get("aero_database_id") is not None:
             t = client.get_aero_database(r["fragment_id"], r["aero_database_id"])
             item["table_status"] = t.status
             item["table_progress"] = t.progress
+            # the table's own warnings until an ensemble's members repeat them (source aero_database)
+            item["warnings"] = [{**w, "source": "aero_database"} for w in t.warnings or []]
         ens = r.get("ensembles") or {}
         if not ens:
             out.append(item)
@@ -797,11 +1006,22 @@ def status(client, manifest) -> list[dict]:
                     "n_requested": e.n_requested,
                     "distance_p50_m": e.distance_p50_m,
                     "error": e.error or item["error"],
+                    "warnings": list(e.warnings or []) if e.n_done else item["warnings"],
                 }
             )
+    from services.api.query import warning_kind
+
+    for s in out:
+        s["warning_kinds"] = [warning_kind(w) for w in s["warnings"]]
     return out
 
 
+#: Columns of ``statistics.csv`` (one row per fragment and ensemble). The angular speeds are
+#: in deg/s (they were ``..._rad_s`` before issue 25: one unit per quantity, the report's); the
+#: drift columns are those of the farthest station any member reached, with the members that
+#: reached it (every station is in ``drift.csv``); then the scenario (launch speed, stop,
+#: environment: :mod:`services.catalog.scenarios`) and the science warnings with a member count
+#: per kind (:data:`services.api.query.WARNING_COLUMNS`).
 STAT_COLUMNS = (
     "name",
     "ensemble",
@@ -816,19 +1036,117 @@ STAT_COLUMNS = (
     "distance_p95_m",
     "distance_max_m",
     "final_speed_p50_m_s",
-    "final_angular_speed_p50_rad_s",
-    "final_angular_speed_p95_rad_s",
+    "final_angular_speed_p50_deg_s",
+    "final_angular_speed_p95_deg_s",
     "tumbling_fraction_max_axis",
     "tumbling_fraction_min_axis",
     "drift_station_m",
     "drift_p95_m",
+    "drift_n_reached",
+    "n_requested",
+    "scenario_key",
+    "scenario",
+    "launch_speed_m_s",
+    "stop_condition",
+    "environment",
+    "warnings",
+    "warning_kinds",
+    "members_outside_mach_range",
+    "members_failed",
+    "members_max_steps",
+    "members_station_not_reached",
+    "members_stop_distance_not_reached",
+    "members_tumbling_not_classified",
+    "mach_clamped_evaluations",
+    "warning_messages",
+)
+#: Columns of ``drift.csv``: one row per fragment, ensemble and drift station, the lateral drift
+#: of the members that reached the station (the report's Figure 5-5: mean, median, p95, max).
+DRIFT_COLUMNS = (
+    "name",
+    "ensemble",
+    "fragment_id",
+    "ensemble_id",
+    "scenario_key",
+    "station_m",
+    "n_members",
+    "n_reached",
+    "drift_mean_m",
+    "drift_median_m",
+    "drift_p95_m",
+    "drift_max_m",
+    "drift_mean_ratio",
 )
 
 
+def drift_rows(name: str, label: str, ensemble, scenario_key: str | None) -> list[dict]:
+    """The :data:`DRIFT_COLUMNS` rows of one ensemble (``EnsemblePublic``): one per station of
+    its summary's ``lateral_drift``, a station no member reached with ``n_reached`` 0."""
+    summary = ensemble.summary or {}
+    out = []
+    for st in summary.get("lateral_drift") or []:
+        d = st.get("drift_m") or {}
+        reached = int(st.get("n_reached") or 0)
+        out.append(
+            {
+                "name": name,
+                "ensemble": label,
+                "fragment_id": ensemble.fragment_id,
+                "ensemble_id": ensemble.id,
+                "scenario_key": scenario_key,
+                "station_m": st.get("x_m"),
+                "n_members": summary.get("n", ensemble.n_done),
+                "n_reached": reached,
+                "drift_mean_m": d.get("mean", st.get("mean_m")) if reached else None,
+                "drift_median_m": d.get("median") if reached else None,
+                "drift_p95_m": d.get("p95") if reached else None,
+                "drift_max_m": d.get("max", st.get("max_m")) if reached else None,
+                "drift_mean_ratio": st.get("mean_ratio") if reached else None,
+            }
+        )
+    return out
+
+
+#: Characters kept in a file name made from a manifest name; anything else becomes ``_``.
+_SAFE_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-+")
+
+
+def safe_stem(name: str) -> str:
+    """A file name for a manifest name: letters, digits and ``. _ - +`` kept, anything else
+    (``/``, ``\\``, ``..``, control characters, spaces) replaced; a changed name gets 8 hex
+    digits of its SHA-256 so two names never share a file. Never empty, never starts with a dot,
+    at most 120 characters."""
+    import hashlib
+
+    stem = "".join(c if c in _SAFE_CHARS else "_" for c in name).lstrip(".")[:100] or "_"
+    if stem != name:
+        stem += "-" + hashlib.sha256(name.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return stem
+
+
+def _inside(out: Path, p: Path) -> Path:
+    """``p`` if it lies inside ``out`` (resolved), else ValueError: nothing is written outside."""
+    if not p.resolve().is_relative_to(out.resolve()):
+        raise ValueError(f"refusing to write {p}: outside the output directory {out}")
+    return p
+
+
+def _write_csv(path: Path, columns: tuple, rows: list[dict]) -> None:
+    from services.api.query import csv_cell
+
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for s in rows:
+            w.writerow([csv_cell(s.get(c)) for c in columns])
+
+
 def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=None) -> dict:
-    """Download the results: ``statistics.csv`` (one row per fragment and ensemble),
-    ``members/NAME[.LABEL].parquet``, ``figures/NAME[.LABEL]/*.png`` and the cross-fragment
-    figures in ``figures/catalogue/``; returns what was written and what was skipped."""
+    """Download the results: ``statistics.csv`` (one row per fragment and ensemble, with its
+    scenario and warnings), ``drift.csv`` (one row per fragment, ensemble and drift station),
+    ``members/STEM[.LABEL].parquet``, ``figures/STEM[.LABEL]/*.png`` and the cross-fragment figures
+    in ``figures/catalogue/``, STEM the manifest name made a safe file name (:func:`safe_stem`);
+    returns what was written, what was skipped and every warning (:func:`warnings_report`)."""
     from services.api import query as q
     from services.client.errors import ConflictError, NotFoundError
 
@@ -837,7 +1155,12 @@ def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=
     out = Path(out_dir)
     (out / "members").mkdir(parents=True, exist_ok=True)
     (out / "figures").mkdir(parents=True, exist_ok=True)
-    written, skipped, stats, main_rows = [], [], [], []
+    written: list[str] = []
+    skipped: list[str] = []
+    stats: list[dict] = []
+    main_rows: list[dict] = []
+    drifts: list[dict] = []
+    warns: list[dict] = []
     items = sorted(state["rows"].items(), key=lambda kv: kv[1].get("line", 0))
     n_ens = sum(len(r.get("ensembles") or {}) for _, r in items)
     stage = Stage("fetch", n_ens, stream=stream, unit="ensemble")
@@ -848,18 +1171,20 @@ def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=
             flat = q.flatten(
                 {"fragment": frag.model_dump(mode="json"), "ensemble": e.model_dump(mode="json")}
             )
-            stats.append({"name": name, "ensemble": label, "status": e.status, **flat})
+            stats.append({**flat, "name": name, "ensemble": label, "status": e.status})
+            drifts += drift_rows(name, label, e, flat.get("scenario_key"))
+            warns += [{"name": name, "ensemble": label, "ensemble_id": eid, **w} for w in e.warnings or []]
             if label == "orientation" or len(r["ensembles"]) == 1:
                 main_rows.append(flat)
-            stem = name if len(r["ensembles"]) == 1 else f"{name}.{label}"
+            stem = safe_stem(name if len(r["ensembles"]) == 1 else f"{name}.{label}")
             if e.n_done == 0:
                 skipped.append(f"{stem}: no members yet ({e.status})")
                 stage.update(1, stem)
                 continue
-            p = out / "members" / f"{stem}.{members_format}"
+            p = _inside(out, out / "members" / f"{stem}.{members_format}")
             p.write_bytes(client.members_file(eid, members_format))
             written.append(str(p))
-            fig_dir = out / "figures" / stem
+            fig_dir = _inside(out, out / "figures" / stem)
             fig_dir.mkdir(exist_ok=True)
             for fig in FIGURES:
                 try:
@@ -871,18 +1196,24 @@ def fetch(client, manifest, out_dir, *, members_format: str = "parquet", stream=
                 written.append(str(fig_dir / f"{fig}.png"))
             stage.update(1, stem)
     stage.close()
-    with open(out / "statistics.csv", "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(STAT_COLUMNS)
-        for s in stats:
-            w.writerow(["" if s.get(c) is None else s.get(c) for c in STAT_COLUMNS])
+    _write_csv(out / "statistics.csv", STAT_COLUMNS, stats)
     written.append(str(out / "statistics.csv"))
+    _write_csv(out / "drift.csv", DRIFT_COLUMNS, drifts)
+    written.append(str(out / "drift.csv"))
     made = q.catalogue_figures(client, main_rows, out / "figures" / "catalogue")
     for k, v in made.items():
         if k != "skipped":
             written.append(str(v))
     skipped += [f"catalogue {k}: {v}" for k, v in made["skipped"].items()]
-    return {"written": written, "skipped": skipped, "statistics": stats}
+    note = q.mixed_scenarios_note(main_rows)
+    return {
+        "written": written,
+        "skipped": skipped,
+        "statistics": stats,
+        "warnings": warns,
+        "scenarios": [{"key": k, "scenario": t, "rows": n} for k, t, n in q.scenarios_of(main_rows)],
+        "mixed_scenarios": note,
+    }
 
 
 # ------------------------------------------------------------------------------ commands
@@ -946,6 +1277,12 @@ def add_parsers(sub) -> None:
     p.add_argument(
         "--check", action="store_true", help="validate the manifest and template only, send nothing"
     )
+    p.add_argument(
+        "--allow-implausible",
+        action="store_true",
+        help="accept fragments whose density, mass or size look like a unit slip (every row; the "
+        "manifest column allow_implausible does it per row); sent to the API as allow_implausible",
+    )
     p.set_defaults(func=cmd_submit)
     p = sub.add_parser("status", help="status of a submitted manifest's tables and ensembles")
     _common(p)
@@ -957,53 +1294,82 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_fetch)
 
 
+def _say(text: str) -> None:
+    """One line on stderr, control characters escaped (names come from the manifest)."""
+    from services.api.query import terminal_safe
+
+    print(terminal_safe(text), file=sys.stderr)
+
+
 @one_line_errors
 def cmd_submit(args) -> int:
     template = load_template(args.template)
     if args.check:
-        rows, problems = read_manifest(args.manifest, template)
+        rows, problems = read_manifest(args.manifest, template, allow_implausible=args.allow_implausible)
         for p in problems:
-            print(str(p), file=sys.stderr)
-        print(f"fragcat submit: {len(rows)} good row(s), {len(problems)} problem(s)", file=sys.stderr)
+            _say(str(p))
+        for line in warning_lines(flight_mach_warnings(template, rows)):
+            _say(f"fragcat submit: {line}")
+        _say(f"fragcat submit: {len(rows)} good row(s), {len(problems)} problem(s)")
         return 2 if problems else 0
     with _client(args) as client:
         try:
-            report = submit(client, args.manifest, template, skip_bad_rows=args.skip_bad_rows, wait=args.wait)
+            report = submit(
+                client,
+                args.manifest,
+                template,
+                skip_bad_rows=args.skip_bad_rows,
+                wait=args.wait,
+                allow_implausible=args.allow_implausible,
+            )
         except ManifestError as exc:
             for p in exc.problems:
-                print(str(p), file=sys.stderr)
-            print(
+                _say(str(p))
+            _say(
                 f"fragcat submit: {len(exc.problems)} problem(s) in {args.manifest}; nothing submitted "
-                "(--skip-bad-rows submits the good rows)",
-                file=sys.stderr,
+                "(--skip-bad-rows submits the good rows)"
             )
             return 2
     if args.json:
         print(json.dumps(report))
     else:
         n = len(report["rows"])
-        print(f"fragcat submit: {n} fragment(s) submitted; state in {report['state']}", file=sys.stderr)
+        _say(f"fragcat submit: {n} fragment(s) submitted; state in {report['state']}")
+        for line in warning_lines(report["warnings"]):
+            _say(f"fragcat submit: {line}")
     for name, why in report["failed"].items():
-        print(f"fragcat submit: {name}: {why}", file=sys.stderr)
+        _say(f"fragcat submit: {name}: {why}")
     return 1 if report["failed"] else 0
 
 
 @one_line_errors
 def cmd_status(args) -> int:
+    from services.api.query import terminal_safe
+
     with _client(args) as client:
         lines = status(client, args.manifest)
     if args.json:
         print(json.dumps(lines))
         return 0
-    print(f"{'name':<24} {'table':<8} {'ensemble':<14} {'status':<8} {'members':>11} {'p50 dist m':>10}")
+    print(
+        f"{'name':<24} {'table':<8} {'ensemble':<14} {'status':<8} {'members':>11} {'p50 dist m':>10} "
+        f"{'warnings':<8}"
+    )
+    warnings = []
     for s in lines:
         members = "" if s["n_done"] is None else f"{s['n_done']}/{s['n_requested']}"
         dist = "" if s["distance_p50_m"] is None else f"{s['distance_p50_m']:.4g}"
+        kinds = ",".join(s["warning_kinds"]) or "-"
         print(
-            f"{s['name']:<24} {s['table_status'] or '-':<8} {s['ensemble'] or '-':<14} "
-            f"{s['status'] or '-':<8} "
-            f"{members:>11} {dist:>10}" + (f"  {s['error']}" if s.get("error") else "")
+            terminal_safe(
+                f"{s['name']:<24} {s['table_status'] or '-':<8} {s['ensemble'] or '-':<14} "
+                f"{s['status'] or '-':<8} "
+                f"{members:>11} {dist:>10} {kinds:<8}" + (f"  {s['error']}" if s.get("error") else "")
+            )
         )
+        warnings += [{"name": s["name"], "ensemble": s["ensemble"], **w} for w in s["warnings"]]
+    for line in warning_lines(warnings):
+        print(line)
     return 0
 
 
@@ -1014,14 +1380,18 @@ def cmd_fetch(args) -> int:
     if args.json:
         print(json.dumps({k: v for k, v in report.items() if k != "statistics"}))
     else:
-        print(f"fragcat fetch: {len(report['written'])} file(s) in {args.out}", file=sys.stderr)
+        _say(f"fragcat fetch: {len(report['written'])} file(s) in {args.out}")
         for s in report["skipped"]:
-            print(f"fragcat fetch: skipped {s}", file=sys.stderr)
+            _say(f"fragcat fetch: skipped {s}")
+        for line in warning_lines(report["warnings"]):
+            _say(f"fragcat fetch: {line}")
+        if report["mixed_scenarios"]:
+            _say(f"fragcat fetch: warning: {report['mixed_scenarios']}")
     return 0
 
 
 __all__ = [
-    "MATERIALS",
+    "MATERIALS",  # noqa: F822 - module __getattr__: fragmodel's table, imported on first use
     "DEFAULT_TEMPLATE",
     "ManifestError",
     "Problem",

@@ -6,6 +6,15 @@ it can (mass, p95 distance, tag, material); the other filters (characteristic le
 ratios, p50 distance, drift, tumbling fractions, angular speed) and the sort are applied here on
 the flattened rows, so every column of the export can be filtered on and sorted by.
 
+Every row carries its ensemble's **scenario** beside the ranked numbers (:data:`SCENARIO_COLUMNS`:
+``scenario_key`` of :func:`services.catalog.scenarios.scenario_key`, the launch speed, the stop
+conditions and the environment) and its science **warnings** (:data:`WARNING_COLUMNS`). A ranking
+whose rows mix scenarios is flagged on stderr; ``--scenario KEY`` (the API's ``scenario``) ranks
+each fragment's latest ensemble of one scenario, like with like; ``--group-by-scenario`` ranks
+within each. Angular speeds are in deg/s (``final_angular_speed_p50_deg_s``; the filters
+``--angular-speed-p50-min-rad-s`` and ``-max-rad-s`` of before still work, converted). CSV text
+cells that would run as a spreadsheet formula get a leading ``'`` (:func:`csv_cell`).
+
 Cross-fragment figures (:func:`catalogue_figures`), the report's size study (section 5.4,
 Figures 5-11 and Appendix C) across the catalogue's real fragments instead of one scaled shape:
 
@@ -20,8 +29,10 @@ on the table's reference area, or the ensemble's constant-drag model), i.e. each
 ``b/m = 0.5 rho C_D A / m`` (eq. C.6), and ``kappa`` is the median over the plotted fragments of
 ``L b / m`` (dimensionless; it is the same for every size of one shape, eq. C.12). Against mass
 the trend uses ``L(m) = (m c)^(1/3)`` with ``c`` the median of ``L^3 / m``. Each fragment's own
-1DOF prediction is drawn as an open marker. Matplotlib is used through its object API only
-(``Figure`` + Agg canvas), no pyplot state.
+1DOF prediction is drawn as an open marker. The caption under each figure (also its PNG
+``Description`` and ``captions.txt``, :func:`figure_caption`) names the scenarios the points mix
+and every warning kind with the fragments and members it concerns. Matplotlib is used through
+its object API only (``Figure`` + Agg canvas), no pyplot state.
 """
 
 from __future__ import annotations
@@ -36,7 +47,29 @@ from typing import Any
 
 import numpy as np
 
-#: Columns of a flattened catalogue row, in export order.
+#: The scenario beside every ranked number (:mod:`services.catalog.scenarios`): its key, the
+#: whole description on one line, and the launch speed, stop conditions and environment apart.
+SCENARIO_COLUMNS = ("scenario_key", "scenario", "launch_speed_m_s", "stop_condition", "environment")
+#: Warning kind (``EnsemblePublic.warnings``) -> the column counting its members.
+WARNING_KIND_COLUMNS = {
+    "mach_clamped": "members_outside_mach_range",
+    "members_failed": "members_failed",
+    "max_steps": "members_max_steps",
+    "station_not_reached": "members_station_not_reached",
+    "stop_distance_not_reached": "members_stop_distance_not_reached",
+    "tumbling_not_classified": "members_tumbling_not_classified",
+}
+#: The warnings of a row: how many there are, every kind (the table's own kinds prefixed
+#: ``aero_database:``; kinds without a column of their own are here and in the messages), the
+#: member count of each known kind, the load evaluations outside the table's Mach range, and the
+#: messages (`` | `` between them).
+WARNING_COLUMNS = (
+    ("warnings", "warning_kinds")
+    + tuple(WARNING_KIND_COLUMNS.values())
+    + ("mach_clamped_evaluations", "warning_messages")
+)
+#: Columns of a flattened catalogue row, in export order. The angular speeds are in deg/s (the
+#: report's, the summary's and the page's unit); they were ``..._rad_s`` before issue 25.
 COLUMNS = (
     "fragment_id",
     "name",
@@ -63,16 +96,33 @@ COLUMNS = (
     "distance_p95_m",
     "distance_max_m",
     "final_speed_p50_m_s",
-    "final_angular_speed_p50_rad_s",
-    "final_angular_speed_p95_rad_s",
+    "final_angular_speed_p50_deg_s",
+    "final_angular_speed_p95_deg_s",
     "tumbling_fraction_max_axis",
     "tumbling_fraction_min_axis",
     "drift_station_m",
     "drift_p95_m",
     "drift_mean_ratio",
-)
+    "drift_n_reached",
+) + SCENARIO_COLUMNS + WARNING_COLUMNS
 #: Filters ``GET /catalogue/summary`` applies itself.
-SERVER_FILTERS = ("mass_min_kg", "mass_max_kg", "distance_p95_min_m", "distance_p95_max_m", "tag", "material")
+SERVER_FILTERS = (
+    "mass_min_kg",
+    "mass_max_kg",
+    "distance_p95_min_m",
+    "distance_p95_max_m",
+    "tag",
+    "material",
+    "scenario",
+)
+#: Text filters (the others are numbers).
+TEXT_FILTERS = ("tag", "material", "scenario")
+#: The filters of the angular speed in rad/s (before issue 25), still accepted: converted to the
+#: deg/s filter of the same name.
+RAD_S_FILTERS = {
+    "angular_speed_p50_min_rad_s": "angular_speed_p50_min_deg_s",
+    "angular_speed_p50_max_rad_s": "angular_speed_p50_max_deg_s",
+}
 #: Range filters applied here: option name -> (column, "min" | "max").
 LOCAL_FILTERS = {
     "length_min_m": ("characteristic_length_m", "min"),
@@ -85,8 +135,8 @@ LOCAL_FILTERS = {
     "distance_p50_max_m": ("distance_p50_m", "max"),
     "drift_p95_min_m": ("drift_p95_m", "min"),
     "drift_p95_max_m": ("drift_p95_m", "max"),
-    "angular_speed_p50_min_rad_s": ("final_angular_speed_p50_rad_s", "min"),
-    "angular_speed_p50_max_rad_s": ("final_angular_speed_p50_rad_s", "max"),
+    "angular_speed_p50_min_deg_s": ("final_angular_speed_p50_deg_s", "min"),
+    "angular_speed_p50_max_deg_s": ("final_angular_speed_p50_deg_s", "max"),
     "tumbling_max_axis_min": ("tumbling_fraction_max_axis", "min"),
     "tumbling_max_axis_max": ("tumbling_fraction_max_axis", "max"),
 }
@@ -134,13 +184,14 @@ def flatten(row) -> dict:
         "distance_p95_m": e.get("distance_p95_m"),
         "distance_max_m": e.get("distance_max_m"),
         "final_speed_p50_m_s": (summary.get("final_speed_m_s") or {}).get("median"),
-        "final_angular_speed_p50_rad_s": e.get("final_angular_speed_p50_rad_s"),
-        "final_angular_speed_p95_rad_s": e.get("final_angular_speed_p95_rad_s"),
+        "final_angular_speed_p50_deg_s": _deg_s(summary, e, "median", "final_angular_speed_p50_rad_s"),
+        "final_angular_speed_p95_deg_s": _deg_s(summary, e, "p95", "final_angular_speed_p95_rad_s"),
         "tumbling_fraction_max_axis": (summary.get("tumbling") or {}).get("fraction_max_axis"),
         "tumbling_fraction_min_axis": (summary.get("tumbling") or {}).get("fraction_min_axis"),
         "drift_station_m": None,
         "drift_p95_m": None,
         "drift_mean_ratio": None,
+        "drift_n_reached": None,
     }
     drift = [s for s in (summary.get("lateral_drift") or []) if s.get("n_reached")]
     if drift:  # the farthest station any member reached
@@ -148,7 +199,82 @@ def flatten(row) -> dict:
         out["drift_station_m"] = last.get("x_m")
         out["drift_p95_m"] = (last.get("drift_m") or {}).get("p95")
         out["drift_mean_ratio"] = last.get("mean_ratio")
+        out["drift_n_reached"] = last.get("n_reached")
+    out.update(scenario_columns(e.get("spec")))
+    out.update(warning_columns(e.get("warnings")))
     return {k: _num(v) for k, v in out.items()}
+
+
+def _deg_s(summary: dict, e: dict, key: str, rad_s_column: str) -> float | None:
+    """An angular-speed quantile in deg/s: the summary's deg/s block, else the rad/s column."""
+    v = (summary.get("final_angular_speed_deg_s") or {}).get(key)
+    if v is None and e.get(rad_s_column) is not None:
+        v = math.degrees(e[rad_s_column])
+    return v
+
+
+def scenario_columns(spec: dict | None) -> dict:
+    """The :data:`SCENARIO_COLUMNS` of an ensemble's spec (all None without an ensemble)."""
+    if not spec:
+        return dict.fromkeys(SCENARIO_COLUMNS)
+    from services.catalog.scenarios import describe
+
+    d = describe(spec)
+    return {
+        "scenario_key": d["key"],
+        "scenario": d["text"],
+        "launch_speed_m_s": d["launch_speed_m_s"],
+        "stop_condition": d["stop"],
+        "environment": d["environment"],
+    }
+
+
+def warning_kind(w: dict) -> str:
+    """A warning's kind as shown: the table's own prefixed ``aero_database:``."""
+    kind = str(w.get("kind"))
+    return f"aero_database:{kind}" if w.get("source") == "aero_database" else kind
+
+
+def warning_columns(warnings: list[dict] | None) -> dict:
+    """The :data:`WARNING_COLUMNS` of an ensemble's warnings (counts 0 when a kind is absent)."""
+    ws = list(warnings or [])
+    out: dict = {
+        "warnings": len(ws),
+        "warning_kinds": ";".join(warning_kind(w) for w in ws),
+        **dict.fromkeys(WARNING_KIND_COLUMNS.values(), 0),
+        "mach_clamped_evaluations": 0,
+        "warning_messages": " | ".join(f"{warning_kind(w)}: {w.get('message', '')}" for w in ws),
+    }
+    for w in ws:
+        col = WARNING_KIND_COLUMNS.get(str(w.get("kind")))
+        if col is not None and w.get("source") != "aero_database":
+            out[col] += int(w.get("count") or 0)
+        if w.get("kind") == "mach_clamped":
+            out["mach_clamped_evaluations"] += int(w.get("evaluations") or 0)
+    return out
+
+
+#: A text cell starting with one of these is a formula to a spreadsheet (OWASP, CSV injection).
+FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(v):
+    """A value as a CSV cell: None empty, a text that a spreadsheet would run as a formula
+    prefixed with a single quote (OWASP's rule), anything else unchanged."""
+    if v is None:
+        return ""
+    if isinstance(v, str) and v.startswith(FORMULA_PREFIXES):
+        return "'" + v
+    return v
+
+
+def terminal_safe(text) -> str:
+    """``text`` with control characters (ANSI escapes, carriage returns, bidi overrides...)
+    written as Python escapes, so a name cannot drive the terminal it is printed on."""
+    s = str(text)
+    if s.isprintable():
+        return s
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in s)
 
 
 def check_sort(sort: str) -> str:
@@ -185,13 +311,51 @@ def apply_filters(rows: Iterable[dict], filters: dict, sort: str = "fragment_id"
 def query(client, *, sort: str = "fragment_id", **filters) -> list[dict]:
     """The catalogue's rows through ``client`` (:class:`services.client.CatalogueClient`),
     filtered and sorted (server filters where it has them, the rest here)."""
-    unknown = set(filters) - set(SERVER_FILTERS) - set(LOCAL_FILTERS)
+    unknown = set(filters) - set(SERVER_FILTERS) - set(LOCAL_FILTERS) - set(RAD_S_FILTERS)
     if unknown:
         raise ValueError(f"unknown filter(s) {sorted(unknown)}")
     check_sort(sort)
+    filters = dict(filters)
+    for old, new in RAD_S_FILTERS.items():  # the rad/s filters of before: on the deg/s column
+        value = filters.pop(old, None)
+        if value is not None:
+            if filters.get(new) is not None:
+                raise ValueError(f"give {new} or {old}, not both")
+            filters[new] = math.degrees(value)
     server = {k: v for k, v in filters.items() if k in SERVER_FILTERS and v is not None}
     rows = [flatten(r) for r in client.iter_catalogue(**server)]
     return apply_filters(rows, filters, sort)
+
+
+def scenarios_of(rows: Iterable[dict]) -> list[tuple[str, str, int]]:
+    """The scenarios of ranked rows, most common first: ``(key, description, rows)``; rows
+    without an ensemble are left out. More than one means the ranking mixes scenarios."""
+    counts: Counter = Counter()
+    text: dict[str, str] = {}
+    for r in rows:
+        key = r.get("scenario_key")
+        if key:
+            counts[key] += 1
+            text[key] = r.get("scenario") or key
+    return [(k, text[k], n) for k, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
+
+
+def mixed_scenarios_note(rows: list[dict]) -> str | None:
+    """One line saying that the rows mix scenarios (None when they do not)."""
+    groups = scenarios_of(rows)
+    if len(groups) < 2:
+        return None
+    parts = "; ".join(f"{k} ({n} row{'s' if n != 1 else ''})" for k, _, n in groups)
+    return (
+        f"the ranking mixes {len(groups)} scenarios (launch speed, stop, environment or aero differ): "
+        f"{parts}; compare like with like with --scenario KEY (column scenario_key)"
+    )
+
+
+def group_by_scenario(rows: list[dict]) -> list[dict]:
+    """The rows grouped by scenario (the largest group first), each group in the given order."""
+    order = {k: i for i, (k, _, _) in enumerate(scenarios_of(rows))}
+    return sorted(rows, key=lambda r: order.get(r.get("scenario_key") or "", len(order)))
 
 
 def to_bytes(rows: list[dict], fmt: str) -> bytes:
@@ -206,14 +370,16 @@ def to_bytes(rows: list[dict], fmt: str) -> bytes:
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(COLUMNS)
         for r in rows:
-            w.writerow(["" if r.get(c) is None else r.get(c) for c in COLUMNS])
+            w.writerow([csv_cell(r.get(c)) for c in COLUMNS])
         return buf.getvalue().encode()
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        text = ("name", "material", "tags", "source", "ensemble_status")
-        ints = ("fragment_id", "ensemble_id", "aero_database_id", "n_done", "n_requested")
+        text = ("name", "material", "tags", "source", "ensemble_status", "scenario_key", "scenario",
+                "stop_condition", "environment", "warning_kinds", "warning_messages")
+        ints = ("fragment_id", "ensemble_id", "aero_database_id", "n_done", "n_requested", "drift_n_reached",
+                "warnings", "mach_clamped_evaluations", *WARNING_KIND_COLUMNS.values())
         schema = pa.schema(
             [(c, pa.string() if c in text else pa.int64() if c in ints else pa.float64()) for c in COLUMNS]
         )
@@ -295,8 +461,37 @@ def _figure():
     return fig
 
 
+def figure_caption(rows: list[dict]) -> str:
+    """The caption of the cross-fragment figures of ``rows``: the scenarios they mix (key,
+    launch, stop, environment, members) and every warning kind with the fragments and members
+    it concerns; "" when there is nothing to say beyond the axes."""
+    lines = []
+    groups = scenarios_of(rows)
+    if len(groups) == 1:
+        lines.append(f"scenario {groups[0][1]}")
+    elif groups:
+        lines.append(f"MIXED SCENARIOS ({len(groups)}): points of different launch, stop or environment:")
+        lines += [f"  {n} x {text}" for _, text, n in groups]
+    kinds: dict[str, list[int]] = {}
+    for r in rows:
+        for kind in dict.fromkeys(k for k in (r.get("warning_kinds") or "").split(";") if k):
+            counts = kinds.setdefault(kind, [0, 0])
+            counts[0] += 1  # fragments
+            counts[1] += int(r.get(WARNING_KIND_COLUMNS.get(kind, ""), 0) or 0)  # members
+    for kind, (nf, nm) in sorted(kinds.items()):
+        what = {"mach_clamped": "members outside the coefficient table's Mach range (end values used)"}.get(
+            kind, kind
+        )
+        members = f", {nm} member(s)" if nm else ""
+        lines.append(f"warning {kind}: {nf} of {len(rows)} fragment(s){members}: {what}")
+    n = [r.get("n_done") for r in rows if r.get("n_done") is not None]
+    if n:
+        lines.append(f"members per fragment: {min(n)}" + (f" to {max(n)}" if max(n) != min(n) else ""))
+    return "\n".join(lines)
+
+
 def _quantile_plot(
-    path: Path, x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, logx=False
+    path: Path, x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, logx=False, caption=""
 ) -> Path:
     fig = _figure()
     ax = fig.add_subplot()
@@ -322,7 +517,10 @@ def _quantile_plot(
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path)
+    if caption:
+        fig.supxlabel(caption, fontsize=6.5, x=0.01, ha="left", color="C3" if "warning" in caption else "0.2")
+        fig.set_figheight(4.6 + 0.12 * (caption.count("\n") + 1))
+    fig.savefig(path, metadata={"Description": caption} if caption else None)
     return path
 
 
@@ -340,6 +538,9 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
     if not rows:
         done["skipped"]["all"] = "no fragment has both a characteristic length and ensemble statistics"
         return done
+    caption = figure_caption(rows)
+    (out_dir / "captions.txt").write_text(caption + "\n", encoding="utf-8")
+    done["captions"] = out_dir / "captions.txt"
     info = [one_dof_inputs(client, r) for r in rows]
     L = np.array([r["characteristic_length_m"] for r in rows])
     m = np.array([r["mass_kg"] for r in rows])
@@ -381,6 +582,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         title,
         None if trend_d is None else (trend_d[0] * 100, trend_d[1], trend_d[2]),
         None if own_d is None else (np.array(own_d[0]) * 100, own_d[1]),
+        caption=caption,
     )
     done["distance_vs_mass"] = _quantile_plot(
         out_dir / "distance_vs_mass.png",
@@ -394,6 +596,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if trend_d is None else (ms * 1000, trend_d[1], trend_d[2] + f", L = (m {c_lm:.3g})^(1/3)"),
         None if own_d is None else (np.array(own_d[2]) * 1000, own_d[1]),
         logx=True,
+        caption=caption,
     )
     if trend_d is None:
         done["skipped"]["distance_trend"] = (
@@ -444,6 +647,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         title,
         None if trend_v is None else (trend_v[0] * 100, trend_v[1], trend_v[2]),
         None if own_v is None else (np.array(own_v[0]) * 100, own_v[1]),
+        caption=figure_caption([rows[i] for i in keep]),
     )
     done["speed_at_range_vs_mass"] = _quantile_plot(
         out_dir / "speed_at_range_vs_mass.png",
@@ -457,6 +661,7 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if trend_v is None else (ms * 1000, trend_v[1], trend_v[2]),
         None if own_v is None else (np.array(own_v[2]) * 1000, own_v[1]),
         logx=True,
+        caption=figure_caption([rows[i] for i in keep]),
     )
     return done
 
@@ -472,13 +677,36 @@ def add_arguments(p) -> None:
         default=None,
         help="API key (default: $FRAGCAT_API_KEY; reads need one only if the server requires it)",
     )
-    for name in SERVER_FILTERS + tuple(LOCAL_FILTERS):
+    for name in SERVER_FILTERS + tuple(LOCAL_FILTERS) + tuple(RAD_S_FILTERS):
         flag = "--" + name.replace("_", "-")
-        if name in ("tag", "material"):
+        if name == "scenario":
+            p.add_argument(
+                flag,
+                dest=name,
+                default=None,
+                metavar="KEY",
+                help="only ensembles of this scenario (column scenario_key, e.g. sc-0123456789ab): each "
+                "fragment's latest ensemble of that launch speed, stop, environment and aero (server-side)",
+            )
+        elif name in TEXT_FILTERS:
             p.add_argument(flag, dest=name, default=None, help=f"{name} (exact, server-side)")
+        elif name in RAD_S_FILTERS:
+            p.add_argument(
+                flag,
+                dest=name,
+                type=float,
+                default=None,
+                metavar="X",
+                help=f"deprecated, rad/s: --{RAD_S_FILTERS[name].replace('_', '-')} in deg/s",
+            )
         else:
             col, kind = LOCAL_FILTERS.get(name, (name.rsplit("_", 2)[0], name.split("_")[-2]))
             p.add_argument(flag, dest=name, type=float, default=None, metavar="X", help=f"{kind} of {col}")
+    p.add_argument(
+        "--group-by-scenario",
+        action="store_true",
+        help="rank within each scenario: the rows grouped by scenario_key (largest group first)",
+    )
     p.add_argument(
         "--sort",
         default="fragment_id",
@@ -509,23 +737,40 @@ def _cmd_query(args) -> int:
 
     from services.client import CatalogueClient
 
-    filters = {k: getattr(args, k) for k in SERVER_FILTERS + tuple(LOCAL_FILTERS)}
+    filters = {k: getattr(args, k) for k in SERVER_FILTERS + tuple(LOCAL_FILTERS) + tuple(RAD_S_FILTERS)}
     check_sort(args.sort)
     with CatalogueClient(args.api, args.key or os.environ.get("FRAGCAT_API_KEY"), progress=False) as client:
         rows = query(client, sort=args.sort, **filters)
+        if args.group_by_scenario:
+            rows = group_by_scenario(rows)
         data = to_bytes(rows, args.format)
         if args.out:
             Path(args.out).write_bytes(data)
-            print(f"fragcat query: {len(rows)} fragments -> {args.out}", file=sys.stderr)
+            print(f"fragcat query: {len(rows)} fragments -> {terminal_safe(args.out)}", file=sys.stderr)
         elif args.format == "parquet":
             raise ValueError("--format parquet needs --out FILE")
         else:
-            sys.stdout.write(data.decode())
+            text = data.decode()
+            if sys.stdout.isatty():  # names with control characters must not drive the terminal
+                text = "\n".join(terminal_safe(line) for line in text.split("\n"))
+            sys.stdout.write(text)
+        note = mixed_scenarios_note(rows)
+        if note:
+            print(f"fragcat query: warning: {note}", file=sys.stderr)
+        warned = [r for r in rows if r.get("warnings")]
+        if warned:
+            kinds = Counter(k for r in warned for k in (r.get("warning_kinds") or "").split(";") if k)
+            print(
+                f"fragcat query: warning: {len(warned)} of {len(rows)} rows have science warnings ("
+                + ", ".join(f"{k}: {n}" for k, n in sorted(kinds.items()))
+                + "; columns warnings, warning_kinds, warning_messages)",
+                file=sys.stderr,
+            )
         if args.figures:
             made = catalogue_figures(client, rows, args.figures, range_m=args.range_m)
             for name, path in made.items():
                 if name != "skipped":
-                    print(f"fragcat query: figure {path}", file=sys.stderr)
+                    print(f"fragcat query: figure {terminal_safe(path)}", file=sys.stderr)
             for what, why in made["skipped"].items():
-                print(f"fragcat query: no {what} figure: {why}", file=sys.stderr)
+                print(f"fragcat query: no {what} figure: {terminal_safe(why)}", file=sys.stderr)
     return 0

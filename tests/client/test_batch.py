@@ -101,7 +101,7 @@ def test_every_bad_row_is_reported_and_nothing_is_sent(server, tmp_path):
         {"name": "density", "mesh": "m/good.stl", "length_unit": "mm", "density_kg_m3": "-3"},  # 7
         {"name": "unobtainium", "mesh": "m/good.stl", "length_unit": "mm", "material": "unobtainium"},  # 8
         {"name": "good", "mesh": "m/good.stl", "length_unit": "cm", "material": "steel"},  # 9 duplicate
-        {"name": "n", "mesh": "m/good.stl", "length_unit": "m", "material": "steel", "n": "many"},  # 10
+        {"name": "n", "mesh": "m/good.stl", "length_unit": "mm", "material": "steel", "n": "many"},  # 10
         {
             "name": "stop",
             "mesh": "m/good.stl",
