@@ -101,7 +101,19 @@ def cmd_serve(args) -> int:
         f"{settings.job_executor} workers); OpenAPI at /docs",
         file=sys.stderr,
     )
-    uvicorn.run(create_app(settings, runner=runner), host=args.host, port=args.port, log_level=args.log_level)
+    from services.api.limits import uvicorn_options
+
+    # idle and slow connections are closed (docs/service.md, "Limits"): FRAGCAT_HTTP_*_TIMEOUT_S
+    uvicorn.run(
+        create_app(settings, runner=runner),
+        host=args.host,
+        port=args.port,
+        log_level=args.log_level,
+        **uvicorn_options(
+            keep_alive_timeout_s=settings.http_keep_alive_timeout_s,
+            request_timeout_s=settings.http_request_timeout_s,
+        ),
+    )
     return 0
 
 

@@ -181,3 +181,85 @@ class JsonLimits:
             return await receive()
 
         return await self.app(scope, replay, send)
+
+
+# ----------------------------------------------------------------------------- slow connections
+
+#: Largest request head (request line and headers) h11 buffers before it refuses the request
+#: with 400 (uvicorn's own default, stated here so that the limit is documented in one place).
+MAX_REQUEST_HEAD_BYTES = 16 * 1024
+
+
+def guarded_h11_protocol(request_timeout_s: float) -> type:
+    """uvicorn's h11 protocol with a deadline on slow and idle requests.
+
+    uvicorn times out only an idle keep-alive connection, and only after a first response; a
+    connection that never completes its request (a partial head, or one byte every few
+    seconds: "slowloris") held its socket and its slot forever. With this protocol the server
+    closes a connection when
+
+    * no complete request head has arrived ``request_timeout_s`` after the connection opened
+      (or after the previous response ended), however the bytes trickle in, or
+    * a request body stalls: no body byte for ``request_timeout_s``.
+
+    A request whose head and body have arrived is not timed (the route may take as long as it
+    needs); the keep-alive timeout then applies between requests as before.
+    """
+    import h11
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class SlowRequestGuard(H11Protocol):
+        _request_timer: object = None
+
+        def _arm(self) -> None:
+            self._disarm()
+            self._request_timer = self.loop.call_later(request_timeout_s, self._timed_out)
+
+        def _disarm(self) -> None:
+            timer, self._request_timer = self._request_timer, None
+            if timer is not None:
+                timer.cancel()  # type: ignore[attr-defined]
+
+        def _timed_out(self) -> None:
+            self._request_timer = None
+            if self.flow is not None and self.flow.read_paused:
+                self._arm()  # the application is not reading the body yet: not the client's delay
+                return
+            if not self.transport.is_closing():
+                self.logger.info("closing a connection whose request did not arrive within %g s",
+                                 request_timeout_s)
+                self.transport.close()
+
+        def connection_made(self, transport) -> None:  # type: ignore[override]
+            super().connection_made(transport)
+            self._arm()
+
+        def data_received(self, data: bytes) -> None:
+            super().data_received(data)
+            state = self.conn.their_state
+            if state is h11.SEND_BODY:
+                self._arm()  # the head is in, or body bytes arrived: the body's idle deadline restarts
+            elif state is not h11.IDLE:
+                self._disarm()  # the whole request is in (DONE), or the connection is ending
+
+        def on_response_complete(self) -> None:
+            super().on_response_complete()
+            if not self.transport.is_closing() and self.conn.their_state is h11.IDLE:
+                self._arm()  # the next request's head must arrive in time too
+
+        def connection_lost(self, exc) -> None:
+            self._disarm()
+            super().connection_lost(exc)
+
+    return SlowRequestGuard
+
+
+def uvicorn_options(*, keep_alive_timeout_s: float, request_timeout_s: float) -> dict:
+    """The options of ``uvicorn.run`` that bound idle and slow connections (``fragcat serve``):
+    the keep-alive timeout between requests, the request deadline of
+    :func:`guarded_h11_protocol` and h11's request-head size."""
+    return {
+        "http": guarded_h11_protocol(request_timeout_s),
+        "timeout_keep_alive": keep_alive_timeout_s,
+        "h11_max_incomplete_event_size": MAX_REQUEST_HEAD_BYTES,
+    }
