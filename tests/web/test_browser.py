@@ -304,3 +304,124 @@ def test_hazard_study_page_shows_the_map(server, driver, tmp_path):
     assert any(h.endswith("/map.nc") for h in downloads) and any("format=csv" in h for h in downloads)
     driver.save_screenshot(str(shots / "hazard-study.png"))
     assert not _console_errors(driver), _console_errors(driver)
+
+
+def _csp_violations(driver) -> list[str]:
+    return [
+        e["message"]
+        for e in driver.get_log("browser")
+        if "Content Security Policy" in e["message"] or "Refused to" in e["message"]
+    ]
+
+
+def _rect(driver, el) -> dict:
+    return driver.execute_script(
+        "const r = arguments[0].getBoundingClientRect();"
+        "return {left: r.left, right: r.right, top: r.top, bottom: r.bottom, vw: window.innerWidth};",
+        el,
+    )
+
+
+def test_phone_width_sorting_inputs_and_the_policy(server, driver, tmp_path):
+    """Issue 25, items 8 and 10: at 390 px the statistics' median, p95 and max columns are on
+    screen (the table fits the phone; its row headings wrap) and the list's p95 column is reached
+    by scrolling its own frame, not the page; the list sorts by p95 distance; each ensemble shows
+    its inputs; the page and /docs work under their Content-Security-Policy (no violation)."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+
+    from services.client import CatalogueClient
+
+    shots = Path(os.environ.get("FRAGCAT_SCREENSHOT_DIR") or tmp_path)
+    shots.mkdir(parents=True, exist_ok=True)
+    meshes = REPO / "examples" / "manifest" / "meshes"
+    driver.set_window_size(1280, 1000)
+    driver.get_log("browser")  # start from an empty console
+    with CatalogueClient(server.url, server.key, progress=False) as cat:
+        made, p95 = {}, {}
+        for k, (name, cd) in enumerate((("phone-near", 3.0), ("phone-far", 0.3), ("phone-mid", 1.0))):
+            made[name] = cat.create_fragment(  # masses differ: the same inputs would be one fragment
+                name=name,
+                mass_kg=0.0201 + 0.001 * k,
+                inertia_kg_m2=[[2e-6, 0, 0], [0, 3e-6, 0], [0, 0, 4e-6]],
+            )
+            p95[name] = cat.wait_ensemble(
+                cat.create_ensemble(
+                    made[name].id,
+                    aero={"kind": "constant_drag", "cd": cd, "reference_area_m2": 3e-4},
+                    n=12,
+                    seed=4,
+                    stop={"horizontal_speed_m_s": 1200.0},
+                    output={"drift_stations_m": [5.0, 10.0]},
+                    label="phone",
+                ),
+                timeout_s=180,
+            ).distance_p95_m
+        rod = cat.create_fragment_from_mesh(
+            meshes / "rod-20mm.stl", length_unit="mm", density_kg_m3=7850, name="rod-20mm", tags=["rod"]
+        )
+
+    # sort by p95 distance from the form, descending
+    driver.get(server.url + "/ui?name=phone-")
+    Select(driver.find_element(By.ID, "f-sort")).select_by_value("-distance_p95_m")
+    driver.find_element(By.CSS_SELECTOR, "form.filters button[type=submit]").click()
+    _wait(lambda: "sort=-distance_p95_m" in driver.current_url, "the p95 sort")
+    assert not driver.find_elements(By.CSS_SELECTOR, ".errors"), driver.find_element(By.CSS_SELECTOR,
+                                                                                     ".errors").text
+    names = [
+        r.find_element(By.CSS_SELECTOR, "th a").text
+        for r in driver.find_elements(By.CSS_SELECTOR, "section[aria-labelledby=results-heading] tbody tr")
+    ]
+    assert names == ["phone-far", "phone-mid", "phone-near"], names  # least drag flies furthest
+    assert sorted(p95, key=lambda n: -p95[n]) == names, p95
+    th = driver.find_element(By.CSS_SELECTOR, "th[aria-sort]")
+    assert th.text.startswith("Distance p95") and th.get_attribute("aria-sort") == "descending"
+
+    # the ensemble's inputs on its fragment's page
+    far = made["phone-far"]
+    driver.get(server.url + f"/ui/fragments/{far.id}")
+    inputs = driver.find_element(By.CSS_SELECTOR, "dl.inputs").text
+    for expected in ("Members", "12 (seed 4)", "Launch speed", "2500 m/s", "Stop", "1200 m/s",
+                     "Atmosphere", "101.33 kPa", "Gravity", "off", "constant drag, C_D 0.3"):
+        assert expected in inputs, (expected, inputs)
+    caption = driver.find_element(By.CSS_SELECTOR, ".figures figcaption").text
+    assert "phone-far" in caption and "ensemble" in caption, caption
+
+    # a phone: the statistics' median, p95 and max on screen without scrolling anything
+    driver.set_window_size(390, 900)
+    driver.refresh()
+    _wait(lambda: driver.find_elements(By.CSS_SELECTOR, "table.stats"), "the narrow page")
+    width = driver.execute_script("return window.innerWidth")
+    assert width <= 400, f"the window is {width} px wide, not a phone"
+    driver.execute_script("document.querySelector('table.stats').scrollIntoView()")
+    driver.save_screenshot(str(shots / "fragment-stats-390.png"))
+    heads = {h.text: h for h in driver.find_elements(By.CSS_SELECTOR, "table.stats thead th")}
+    for col in ("median", "p95", "max"):
+        r = _rect(driver, heads[col])
+        assert 0 <= r["left"] and r["right"] <= r["vw"] + 0.5, f"{col} column off-screen at 390 px: {r}"
+    for cell in driver.find_elements(By.CSS_SELECTOR, "table.stats tbody td:nth-child(7)"):  # p95
+        r = _rect(driver, cell)
+        assert r["right"] <= r["vw"] + 0.5, f"a p95 value is off-screen at 390 px: {r}"
+    overflow = driver.execute_script("return document.documentElement.scrollWidth - window.innerWidth")
+    assert overflow <= 1, f"the page scrolls sideways by {overflow} px at 390 px"
+
+    # the list at 390 px: the p95 column is reached by scrolling the table's own frame
+    driver.get(server.url + "/ui?name=phone-&sort=-distance_p95_m")
+    head = driver.find_element(By.CSS_SELECTOR, "th[aria-sort]")
+    driver.execute_script("arguments[0].scrollIntoView({inline: 'end', block: 'nearest'})", head)
+    r = _rect(driver, head)
+    assert 0 <= r["left"] and r["right"] <= r["vw"] + 0.5, f"the list's p95 column is unreachable: {r}"
+    overflow = driver.execute_script("return document.documentElement.scrollWidth - window.innerWidth")
+    assert overflow <= 1, f"the list page scrolls sideways by {overflow} px at 390 px"
+    driver.save_screenshot(str(shots / "list-390.png"))
+    driver.set_window_size(1280, 1000)
+
+    # the mesh page and /docs under their policies: images load, Swagger UI draws, no violation
+    driver.get(server.url + f"/ui/fragments/{rod.id}")
+    _scroll_all_images_into_view(driver)
+    _wait(lambda: not _images_loaded(driver), "the mesh image loaded")
+    driver.get(server.url + "/docs")
+    _wait(lambda: driver.find_elements(By.CSS_SELECTOR, ".swagger-ui .opblock"), "Swagger UI's operations")
+    violations = _csp_violations(driver)
+    assert not violations, violations
+    driver.save_screenshot(str(shots / "docs.png"))

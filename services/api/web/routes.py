@@ -28,14 +28,14 @@ from services.api.common import Id
 from services.api.deps import BlobsDep, ReadAccess, SessionDep
 from services.api.ensembles.schemas import EnsemblePublic
 from services.api.fragments.schemas import FragmentPublic
-from services.api.web import render
+from services.api.web import listing, render
+from services.api.web.inputs import ensemble_inputs
 from services.catalog.aero import service as aero
 from services.catalog.blobs.store import BlobNotFound
 from services.catalog.ensembles import creation as ensembles
 from services.catalog.ensembles.figures import figure_png
 from services.catalog.errors import CatalogError, Conflict
 from services.catalog.fragments import service as fragments
-from services.catalog.fragments.service import SORTABLE
 
 HERE = Path(__file__).resolve().parent
 router = APIRouter(prefix="/ui", include_in_schema=False)
@@ -47,9 +47,12 @@ LIST_COLUMNS = (
     (None, "Tags"),
     ("mass_kg", "Mass (g)"),
     ("characteristic_length_m", "Length L (mm)"),
-    (None, "Aspect L/W, L/T"),
+    ("aspect_ratio_length_width", "L/W"),
+    ("aspect_ratio_length_thickness", "L/T"),
     (None, "Latest ensemble"),
-    (None, "Distance p50 / p95 (m)"),
+    ("distance_p50_m", "Distance p50 (m)"),
+    ("distance_p95_m", "Distance p95 (m)"),
+    ("distance_max_m", "Distance max (m)"),
 )
 
 
@@ -135,7 +138,7 @@ def fragment_list(
             ("length_max_mm", length_max_mm, "maximum length"),
         )
     }
-    if sort.lstrip("-") not in SORTABLE:
+    if sort.lstrip("-") not in listing.SORTS:
         errors.append(f"sort: unknown column {sort!r}")
         sort = "id"
     filters: dict[str, Any] = {
@@ -147,16 +150,10 @@ def fragment_list(
         "length_min_m": None if bounds["length_min_mm"] is None else bounds["length_min_mm"] / 1000.0,
         "length_max_m": None if bounds["length_max_mm"] is None else bounds["length_max_mm"] / 1000.0,
     }
-    rows, count = fragments.list_fragments(
+    rows, count = listing.list_with_latest_ensemble(
         session=session, sort=sort, offset=(page - 1) * PAGE, limit=PAGE, **filters
     )
-    items = []
-    for r in rows:
-        latest, _ = ensembles.list_ensembles(
-            session=session, fragment_id=r.id, status=None, offset=0, limit=1000
-        )
-        ens = EnsemblePublic.of(latest[-1]) if latest else None
-        items.append({"f": FragmentPublic.of(r), "e": ens, "n_ensembles": len(latest)})
+    items = [{"f": FragmentPublic.of(r), "e": EnsemblePublic.of(e) if e else None} for r, e in rows]
     query = {
         k: v
         for k, v in {
@@ -205,7 +202,7 @@ def fragment_list(
         errors=errors,
         query=query,
         sort=sort,
-        sortable=SORTABLE,
+        sortable=[(k, label) for k, (_, label) in listing.SORTS.items()],
         headers=headers,
         page=page,
         pages=pages,
@@ -284,6 +281,9 @@ def fragment_page(fragment_id: Id, session: SessionDep, _read: ReadAccess) -> HT
         ens_items.append(
             {
                 "e": pub,
+                "inputs": ensemble_inputs(
+                    pub.spec, n_requested=pub.n_requested, aero_database_id=pub.aero_database_id
+                ),
                 "warnings": _warnings(pub, e),
                 "figures": figures if pub.n_done else [],
                 "drift": (pub.summary or {}).get("lateral_drift") or [],
