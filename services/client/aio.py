@@ -116,8 +116,12 @@ class AsyncCatalogueClient:
         name: str | None = None,
         material: str | None = None,
         tags: Sequence[str] = (),
+        notes: str | None = None,
         filename: str | None = None,
+        allow_implausible: bool = False,
     ) -> FragmentPublic:
+        """As :meth:`services.client.CatalogueClient.create_fragment_from_mesh`: ``POST
+        /fragments:upload``; an implausible fragment is refused (422) unless ``allow_implausible``."""
         data = mesh if isinstance(mesh, bytes) else Path(mesh).read_bytes()
         fname = filename or ("mesh.stl" if isinstance(mesh, bytes) else Path(mesh).name)
         form = _drop_none(
@@ -127,11 +131,13 @@ class AsyncCatalogueClient:
                 "name": name,
                 "material": material,
                 "tags": ",".join(tags) if tags else None,
+                "notes": notes,
+                "allow_implausible": "true" if allow_implausible else None,
             }
         )
         r = await self.request(
             "POST",
-            "/fragments",
+            "/fragments:upload",
             idempotent=True,
             data=form,
             files={"mesh": (fname, data, "application/octet-stream")},

@@ -250,3 +250,28 @@ def test_async_client_runs_ensembles_concurrently(embedded):
     assert all(e.status == "done" and e.n_done == 3 for e in done)
     assert page.count == 3 and page.data[0].distance_m >= page.data[-1].distance_m
     assert png.startswith(PNG)
+
+
+def test_async_client_uploads_to_the_upload_operation_with_the_override(embedded):
+    """The async client's upload goes to POST /fragments:upload, is refused for a unit slip (the
+    mm example sent as metres) and passes with allow_implausible (issue 25, items 1 and 6)."""
+    import asyncio
+
+    from fragmodel.geometry import example_fragment_path
+    from services.client import AsyncCatalogueClient
+
+    async def main():
+        async with AsyncCatalogueClient(embedded.url, embedded.key) as cat:
+            with pytest.raises(InvalidError) as refused:
+                await cat.create_fragment_from_mesh(
+                    example_fragment_path(), length_unit="m", density_kg_m3=7800
+                )
+            big = await cat.create_fragment_from_mesh(
+                example_fragment_path(), length_unit="m", density_kg_m3=7800, allow_implausible=True,
+                name="async-44m",
+            )
+            return refused.value, big
+
+    refused, big = asyncio.run(main())
+    assert refused.status == 422 and "look like mm" in str(refused), str(refused)
+    assert big.mass_kg == pytest.approx(4.5e7, rel=1e-3) and big.name == "async-44m"
