@@ -63,13 +63,10 @@ def _atmosphere(env: dict) -> str:
         return f"U.S. Standard Atmosphere 1976 from {_g(altitude)} m altitude"
     t, p, r = env.get("temperature_k"), env.get("pressure_pa"), env.get("gas_constant_j_kg_k")
     try:
-        rho = f", density {float(p) / (float(r) * float(t)):.4g} kg/m^3"
+        pressure = f"{float(p) / 1000.0:.5g} kPa"  # type: ignore[arg-type]  # None: TypeError, below
+        rho = f", density {float(p) / (float(r) * float(t)):.4g} kg/m^3"  # type: ignore[arg-type]
     except (TypeError, ValueError, ZeroDivisionError):
-        rho = ""
-    try:
-        pressure = f"{float(p) / 1000.0:.5g} kPa"
-    except (TypeError, ValueError):
-        pressure = f"{p} Pa"
+        return f"constant: {t} K, {p} Pa"
     return f"constant: {_g(t)} K, {pressure}{rho}"
 
 

@@ -69,8 +69,8 @@ def decimate_for_drawing(vertices, faces, max_faces: int = MAX_DRAWN_FACES):
         cluster = cluster.ravel()
         n = int(cluster.max()) + 1
         counts = np.bincount(cluster, minlength=n).astype(float)
-        nv = np.column_stack([np.bincount(cluster, weights=v[:, k], minlength=n) for k in range(3)])
-        nv /= counts[:, None]
+        sums = np.column_stack([np.bincount(cluster, weights=v[:, k], minlength=n) for k in range(3)])
+        nv = sums / counts[:, None]
         nf = cluster[f]
         nf = nf[(nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 0] != nf[:, 2])]
         key = np.sort(nf, axis=1)
