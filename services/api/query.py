@@ -484,7 +484,7 @@ def figure_caption(rows: list[dict]) -> str:
         )
         members = f", {nm} member(s)" if nm else ""
         lines.append(f"warning {kind}: {nf} of {len(rows)} fragment(s){members}: {what}")
-    n = [r.get("n_done") for r in rows if r.get("n_done") is not None]
+    n = [int(r["n_done"]) for r in rows if r.get("n_done") is not None]
     if n:
         lines.append(f"members per fragment: {min(n)}" + (f" to {max(n)}" if max(n) != min(n) else ""))
     return "\n".join(lines)
