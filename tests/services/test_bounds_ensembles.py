@@ -14,7 +14,6 @@ import tomllib
 import pytest
 from sqlalchemy import func, select
 
-from services.catalog.ensembles.limits import EnsembleLimits, check_cost, check_request
 from tests.services.conftest import REPO, wait_for
 from tests.services.meshes import box_stl
 
@@ -105,6 +104,7 @@ def test_the_estimated_cost_is_bounded_and_the_message_says_what_to_change(app, 
 def test_the_issues_request_is_refused_at_the_default_limits():
     """n = 100,000 members of a flight bounded only by max_steps (20,000,000): 2e12 member-steps."""
     from fragmodel import schema
+    from services.catalog.ensembles.limits import EnsembleLimits, check_cost
     from services.catalog.errors import Invalid
 
     tree = schema.decode_ensemble({"n": 100_000, "stop": {"horizontal_speed_m_s": 1000.0}}, where="")
@@ -131,6 +131,7 @@ def test_extend_is_bounded_by_the_same_estimate(app, client, settings, fragment)
 
 def test_the_bundled_examples_and_the_default_request_are_under_the_limits():
     from fragmodel import schema
+    from services.catalog.ensembles.limits import EnsembleLimits, check_cost, check_request
 
     limits = EnsembleLimits()
     files = sorted(glob.glob(str(REPO / "examples" / "*study*.toml")))
