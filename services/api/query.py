@@ -461,6 +461,17 @@ def _figure():
     return fig
 
 
+#: What each warning kind means, in a figure's caption (a kind without an entry is named as is).
+WARNING_CAPTIONS = {
+    "mach_clamped": "members outside the coefficient table's Mach range (its end values used)",
+    "members_failed": "members failed numerically (their results are where they stopped)",
+    "max_steps": "members reached the integrator's step limit",
+    "station_not_reached": "members stopped before a drift station (left out of its drift statistics)",
+    "stop_distance_not_reached": "members stopped before the stop distance",
+    "tumbling_not_classified": "members without a tumbling class",
+}
+
+
 def figure_caption(rows: list[dict]) -> str:
     """The caption of the cross-fragment figures of ``rows``: the scenarios they mix (key,
     launch, stop, environment, members) and every warning kind with the fragments and members
@@ -479,9 +490,7 @@ def figure_caption(rows: list[dict]) -> str:
             counts[0] += 1  # fragments
             counts[1] += int(r.get(WARNING_KIND_COLUMNS.get(kind, ""), 0) or 0)  # members
     for kind, (nf, nm) in sorted(kinds.items()):
-        what = {"mach_clamped": "members outside the coefficient table's Mach range (end values used)"}.get(
-            kind, kind
-        )
+        what = WARNING_CAPTIONS.get(kind, kind)
         members = f", {nm} member(s)" if nm else ""
         lines.append(f"warning {kind}: {nf} of {len(rows)} fragment(s){members}: {what}")
     n = [int(r["n_done"]) for r in rows if r.get("n_done") is not None]
@@ -518,8 +527,11 @@ def _quantile_plot(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     if caption:
-        fig.supxlabel(caption, fontsize=6.5, x=0.01, ha="left", color="C3" if "warning" in caption else "0.2")
-        fig.set_figheight(4.6 + 0.12 * (caption.count("\n") + 1))
+        import textwrap
+
+        text = "\n".join(textwrap.fill(line, 135, subsequent_indent="      ") for line in caption.split("\n"))
+        fig.supxlabel(text, fontsize=6.5, x=0.01, ha="left", color="C3" if "warning" in caption else "0.2")
+        fig.set_figheight(4.6 + 0.12 * (text.count("\n") + 1))
     fig.savefig(path, metadata={"Description": caption} if caption else None)
     return path
 
@@ -770,7 +782,8 @@ def _cmd_query(args) -> int:
             made = catalogue_figures(client, rows, args.figures, range_m=args.range_m)
             for name, path in made.items():
                 if name != "skipped":
-                    print(f"fragcat query: figure {terminal_safe(path)}", file=sys.stderr)
+                    what = "captions" if name == "captions" else "figure"
+                    print(f"fragcat query: {what} {terminal_safe(path)}", file=sys.stderr)
             for what, why in made["skipped"].items():
                 print(f"fragcat query: no {what} figure: {terminal_safe(why)}", file=sys.stderr)
     return 0
