@@ -9,10 +9,11 @@ whose refusals name the key path (``source.wall_thickness_m: must be positive (m
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 _FORBID = ConfigDict(extra="forbid")
 Num = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -100,6 +101,16 @@ class HazardAero(BaseModel):
     cd: Num | None = Field(None, description="constant_drag: drag coefficient on the presented area S/4")
 
 
+#: Bounds of a hazard study's flights (docs/service.md, "Limits"): the step sizes as an
+#: ensemble's (FRAGCAT_MIN_DT_S's default; the scaled step's own defaults 80 times finer at most)
+#: and a safety stop of an hour (a fragment of the example cylinder lands within a minute).
+HAZARD_MIN_DT_S = 1e-7
+HAZARD_MAX_DT_S = 0.01
+HAZARD_MAX_TIME_S = 3600.0
+HAZARD_MIN_LENGTHS_PER_STEP = 0.1
+HAZARD_MIN_RAD_PER_STEP = 0.01
+
+
 class HazardFlight(BaseModel):
     """``[flight]``: the 6DOF flights."""
 
@@ -107,12 +118,18 @@ class HazardFlight(BaseModel):
     gravity: bool | None = None
     atmosphere: Literal["standard", "constant"] | None = None
     ground: bool | None = Field(None, description="a flight ends on the ground (true)")
-    time_s: Num | None = Field(None, description="safety stop, s (120)")
+    time_s: Num | None = Field(None, gt=0, le=HAZARD_MAX_TIME_S, description="safety stop, s (120)")
     step: Literal["scaled", "fixed"] | None = None
-    lengths_per_step: Num | None = Field(None, description="scaled step: reference lengths per step (8)")
-    rad_per_step: Num | None = Field(None, description="scaled step: rad turned per step (0.8)")
-    dt_max_s: Num | None = Field(None, description="scaled step: largest step, s (0.01)")
-    dt_s: Num | None = Field(None, description="fixed step, s (1e-5)")
+    lengths_per_step: Num | None = Field(
+        None, ge=HAZARD_MIN_LENGTHS_PER_STEP, description="scaled step: reference lengths per step (8)"
+    )
+    rad_per_step: Num | None = Field(
+        None, ge=HAZARD_MIN_RAD_PER_STEP, description="scaled step: rad turned per step (0.8)"
+    )
+    dt_max_s: Num | None = Field(
+        None, ge=HAZARD_MIN_DT_S, le=1.0, description="scaled step: largest step, s (0.01)"
+    )
+    dt_s: Num | None = Field(None, ge=HAZARD_MIN_DT_S, le=HAZARD_MAX_DT_S, description="fixed step, s (1e-5)")
     angular_speed_deg_s: Num | Pair | None = Field(
         None, description="initial tumbling, deg/s: a number, or [lo, hi] drawn uniformly (0)"
     )
@@ -169,6 +186,27 @@ class HazardStudyCreate(BaseModel):
     grid: HazardGrid | None = None
     criteria: HazardCriteria | None = None
     output: HazardOutput | None = None
+
+    @model_validator(mode="after")
+    def _bounded_fixed_step_cost(self) -> HazardStudyCreate:
+        """A fixed step flies ``time_s / dt_s`` steps at most a member: the study's estimate
+        (members x that) is bounded as an ensemble's (FRAGCAT_MAX_ENSEMBLE_STEPS' default)."""
+        from services.catalog.ensembles.limits import EnsembleLimits
+
+        f = self.flight
+        if f is None or f.step != "fixed":
+            return self
+        n = (self.ensemble.n if self.ensemble and self.ensemble.n is not None else 10000)
+        steps = math.ceil((f.time_s if f.time_s is not None else 120.0) / (f.dt_s if f.dt_s else 1e-5))
+        limit = EnsembleLimits().max_ensemble_steps
+        if n * steps > limit:
+            raise ValueError(
+                f"flight: estimated cost {n * steps:.3g} member-steps ({n} members x {steps} fixed steps "
+                f"of flight.time_s / flight.dt_s) is above the limit of {limit:.3g} member-steps "
+                "(FRAGCAT_MAX_ENSEMBLE_STEPS): fewer members, a larger flight.dt_s, a shorter "
+                "flight.time_s, or step = \"scaled\""
+            )
+        return self
 
     def tree(self) -> dict:
         """The TOML tree the codec decodes (keys not given are left out: the codec's defaults)."""
