@@ -107,3 +107,16 @@ def test_a_stalled_body_is_closed_and_normal_requests_still_work(server):
         took = _closed_after(sock, 5 * REQUEST_TIMEOUT_S)
     assert took <= KEEP_ALIVE_S + 2.0, took
     assert httpx.get(server.base + "/health", timeout=10).status_code == 200
+
+
+def test_a_request_head_growing_past_16_kib_is_refused(server):
+    with socket.create_connection(_address(server)) as sock:
+        sock.sendall(b"GET /health HTTP/1.1\r\nHost: localhost\r\nX-Big: " + b"a" * (17 * 1024))
+        time.sleep(0.5)  # the server has buffered 17 KiB of a head that is not complete
+        sock.settimeout(10)
+        try:
+            sock.sendall(b"\r\n\r\n")
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+        answer = sock.recv(65536)
+    assert answer.startswith(b"HTTP/1.1 400"), answer[:200]
