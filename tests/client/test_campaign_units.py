@@ -204,3 +204,48 @@ def test_names_become_safe_distinct_file_names():
         assert "/" not in s and "\\" not in s and not s.startswith(".")
         assert s.isprintable() and 0 < len(s) <= 120
     assert batch.safe_stem("ok-1.5mm") == "ok-1.5mm" and batch.safe_stem("a/b") != batch.safe_stem("a_b")
+
+
+class _Catalogue:
+    """A client whose catalogue is the given rows (``CatalogueRow`` dicts), filtered by nothing."""
+
+    def __init__(self, rows):
+        self.rows, self.filters = rows, None
+
+    def iter_catalogue(self, **filters):
+        self.filters = filters
+        return iter(self.rows)
+
+
+def _row(fid, spec, omega_deg_s):
+    fragment = {"id": fid, "name": f"f{fid}", "mass_kg": 0.01, "tags": []}
+    summary = {"final_angular_speed_deg_s": {"median": omega_deg_s, "p95": omega_deg_s * 2}}
+    ensemble = {"id": fid, "spec": spec, "summary": summary, "warnings": [], "distance_p95_m": 10.0 * fid,
+                "final_angular_speed_p50_rad_s": math.radians(omega_deg_s)}
+    return {"fragment": fragment, "ensemble": ensemble}
+
+
+def test_rankings_name_their_scenarios_and_filter_in_deg_s():
+    """items 3 and 7: each ranked row carries its scenario; a ranking of two scenarios is flagged
+    and can be grouped; the scenario filter goes to the server; the old rad/s filter is the deg/s
+    one converted (1 rad/s = 57.3 deg/s)."""
+    template = batch.load_template(EXAMPLES / "study.toml")
+    fast = dict(template.ensembles[0], aero={"kind": "table"})
+    slow = batch._override(fast, batch.Row(line=2, name="s", speed_m_s=1800.0))
+    cat = _Catalogue([_row(1, fast, 50.0), _row(2, slow, 80.0), _row(3, fast, 40.0)])
+    rows = query.query(cat, sort="-distance_p95_m")
+    assert [r["fragment_id"] for r in rows] == [3, 2, 1]
+    assert [r["launch_speed_m_s"] for r in rows] == pytest.approx([2500.0, 1800.0, 2500.0])
+    assert rows[0]["scenario_key"] == rows[2]["scenario_key"] == scenario_key(fast) != rows[1]["scenario_key"]
+    note = query.mixed_scenarios_note(rows)
+    assert note and "mixes 2 scenarios" in note and scenario_key(slow) in note
+    assert query.mixed_scenarios_note([rows[0], rows[2]]) is None
+    assert [r["fragment_id"] for r in query.group_by_scenario(rows)] == [3, 1, 2]
+    assert "MIXED SCENARIOS (2)" in query.figure_caption(rows)
+    assert [r["final_angular_speed_p50_deg_s"] for r in rows] == [40.0, 80.0, 50.0]
+
+    query.query(cat, scenario=scenario_key(fast))
+    assert cat.filters == {"scenario": scenario_key(fast)}
+    by_rad = query.query(cat, angular_speed_p50_min_rad_s=0.8)  # 45.8 deg/s
+    by_deg = query.query(cat, angular_speed_p50_min_deg_s=math.degrees(0.8))
+    assert [r["fragment_id"] for r in by_rad] == [r["fragment_id"] for r in by_deg] == [1, 2]
