@@ -205,11 +205,13 @@ def guarded_h11_protocol(request_timeout_s: float) -> type:
     A request whose head and body have arrived is not timed (the route may take as long as it
     needs); the keep-alive timeout then applies between requests as before.
     """
+    import asyncio
+
     import h11
     from uvicorn.protocols.http.h11_impl import H11Protocol
 
     class SlowRequestGuard(H11Protocol):
-        _request_timer: object = None
+        _request_timer: asyncio.TimerHandle | None = None
 
         def _arm(self) -> None:
             self._disarm()
@@ -218,7 +220,7 @@ def guarded_h11_protocol(request_timeout_s: float) -> type:
         def _disarm(self) -> None:
             timer, self._request_timer = self._request_timer, None
             if timer is not None:
-                timer.cancel()  # type: ignore[attr-defined]
+                timer.cancel()
 
         def _timed_out(self) -> None:
             self._request_timer = None
@@ -230,7 +232,7 @@ def guarded_h11_protocol(request_timeout_s: float) -> type:
                                  request_timeout_s)
                 self.transport.close()
 
-        def connection_made(self, transport) -> None:  # type: ignore[override]
+        def connection_made(self, transport) -> None:
             super().connection_made(transport)
             self._arm()
 
