@@ -595,49 +595,10 @@ class Stage:
 # ------------------------------------------------------------------------------ submit
 
 
-def _fragment_allowed(client, row: Row):
-    """POST /fragments with ``allow_implausible: true`` (the row's explicit override): the client's
-    create methods do not take that field yet, so the request is built here, as they build it."""
-    from services.api.fragments.schemas import FragmentPublic
-
-    if row.mesh_path is not None:
-        form = {
-            "length_unit": row.length_unit,
-            "density_kg_m3": repr(float(row.density_kg_m3 or 0.0)),
-            "name": row.name,
-            "material": row.material,
-            "tags": ",".join(row.tags) if row.tags else None,
-            "notes": row.notes,
-            "allow_implausible": "true",
-        }
-        r = client.request(
-            "POST",
-            "/fragments",
-            idempotent=True,
-            data={k: v for k, v in form.items() if v is not None},
-            files={"mesh": (row.mesh_path.name, row.mesh_path.read_bytes(), "application/octet-stream")},
-        )
-        return FragmentPublic.model_validate(r.json())
-    mass = row.mass or {}
-    body = {
-        "name": row.name,
-        "mass_kg": mass.get("mass_kg"),
-        "inertia_kg_m2": mass.get("inertia_kg_m2"),
-        "characteristic_length_m": mass.get("characteristic_length_m"),
-        "density_kg_m3": row.density_kg_m3,
-        "material": row.material,
-        "tags": row.tags,
-        "notes": row.notes,
-        "allow_implausible": True,
-    }
-    json_body = {k: v for k, v in body.items() if v is not None}
-    r = client.request("POST", "/fragments", idempotent=True, json=json_body)
-    return FragmentPublic.model_validate(r.json())
-
-
 def _fragment(client, row: Row):
-    if row.allow_implausible:
-        return _fragment_allowed(client, row)
+    """Create (or find: the server deduplicates) the row's fragment; the row's explicit override
+    of the plausibility check goes with it (``allow_implausible``, sent only when true)."""
+    allow = {"allow_implausible": True} if row.allow_implausible else {}
     if row.mesh_path is not None:
         return client.create_fragment_from_mesh(
             row.mesh_path,
@@ -647,6 +608,7 @@ def _fragment(client, row: Row):
             material=row.material,
             tags=row.tags,
             notes=row.notes,
+            **allow,
         )
     mass = row.mass
     if mass is None:  # validate() gives every row a mesh or its mass properties
@@ -660,6 +622,7 @@ def _fragment(client, row: Row):
         material=row.material,
         tags=row.tags,
         notes=row.notes,
+        **allow,
     )
 
 

@@ -6,6 +6,7 @@ terminal."""
 from __future__ import annotations
 
 import csv
+import json
 import math
 import shutil
 import tomllib
@@ -92,35 +93,36 @@ def test_unit_slips_are_refused_with_row_and_column_and_the_override_passes(tmp_
     assert all(r.allow_implausible for r in every) and len(every) == 6
 
 
-class _Recorder:
-    """Stands in for the client's transport: records the request batch sends."""
-
-    def __init__(self):
-        self.calls = []
-
-    def request(self, method, path, **kw):
-        self.calls.append((method, path, kw))
-        raise RuntimeError("recorded")
-
-
 def test_the_override_is_sent_to_the_api(tmp_path):
     """item 1: a row allowed to be implausible is posted with ``allow_implausible`` (the multipart
     field for a mesh, the JSON key for mass properties); other rows do not send it."""
+    import httpx
+
+    from services.client import CatalogueClient
+
+    sent = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        sent.append(request)
+        return httpx.Response(418, json={"error": {"code": "teapot", "message": "recorded"}})
+
     shutil.copy(EXAMPLES / "meshes" / "rod-15mm.stl", tmp_path / "rod.stl")
-    rec = _Recorder()
     row = batch.Row(line=2, name="r", mesh_path=tmp_path / "rod.stl", length_unit="m", density_kg_m3=7800.0,
                     allow_implausible=True)
-    with pytest.raises(RuntimeError):
-        batch._fragment(rec, row)
-    ((method, path, kw),) = rec.calls
-    assert (method, path, kw["data"]["allow_implausible"], kw["data"]["length_unit"]) == (
-        "POST", "/fragments", "true", "m")
     eye = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
     props = {"mass_kg": 5e3, "inertia_kg_m2": eye, "characteristic_length_m": None}
     mass = batch.Row(line=3, name="m", mass=props, allow_implausible=True)
-    with pytest.raises(RuntimeError):
-        batch._fragment(rec, mass)
-    assert rec.calls[1][2]["json"]["allow_implausible"] is True and rec.calls[1][2]["json"]["mass_kg"] == 5e3
+    plain = batch.Row(line=4, name="p", mass=props)
+    mock = httpx.MockTransport(handler)
+    with CatalogueClient("http://cat.invalid", None, progress=False, retries=0, transport=mock) as client:
+        for r in (row, mass, plain):
+            with pytest.raises(Exception, match="recorded"):
+                batch._fragment(client, r)
+    upload, by_mass, without = sent
+    assert upload.method == "POST" and b'name="allow_implausible"\r\n\r\ntrue' in upload.read()
+    assert b'name="length_unit"\r\n\r\nm' in upload.content
+    assert json.loads(by_mass.content)["allow_implausible"] is True
+    assert "allow_implausible" not in json.loads(without.content)
 
 
 def _flight_machs(template: batch.Template, row: batch.Row):
