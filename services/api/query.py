@@ -499,22 +499,65 @@ def figure_caption(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _quantile_plot(
-    path: Path, x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, logx=False, caption=""
-) -> Path:
+#: markers of the shape families (a fragment's first tag), in the order the families first appear
+FAMILY_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+#: at most this many points are labelled with the fragment's name (beyond it: the extremes only)
+MAX_POINT_LABELS = 30
+
+
+def shape_family(row: dict) -> str:
+    """The shape family of a ranked row: its fragment's first tag (``plate`` of ``plate;example``),
+    else ``untagged``."""
+    tags = [t.strip() for t in str(row.get("tags") or "").replace(";", ",").split(",") if t.strip()]
+    return tags[0] if tags else "untagged"
+
+
+def _labelled(mid: np.ndarray) -> list[int]:
+    """Indices of the points to label: all up to :data:`MAX_POINT_LABELS`, else the largest and
+    smallest values."""
+    order = list(np.argsort(mid))
+    if len(order) <= MAX_POINT_LABELS:
+        return order
+    half = MAX_POINT_LABELS // 2
+    return order[:half] + order[-half:]
+
+
+def _quantile_plot(path: Path, *args, caption="", **kwargs) -> Path:
+    fig = quantile_figure(*args, caption=caption, **kwargs)
+    fig.savefig(path, metadata={"Description": caption} if caption else None)
+    return path
+
+
+def quantile_figure(
+    x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, logx=False, caption="",
+    names=None, families=None,
+):
+    """One cross-fragment figure: each fragment's median with its p05-p95 bar, one marker and
+    colour per shape family (``families``), each point labelled with its fragment's name
+    (``names``; the extremes only past :data:`MAX_POINT_LABELS` points)."""
     fig = _figure()
     ax = fig.add_subplot()
     x, lo, mid, hi = (np.asarray(a, float) for a in (x, lo, mid, hi))
-    ax.errorbar(
-        x,
-        mid,
-        yerr=[mid - lo, hi - mid],
-        fmt="o",
-        color="C0",
-        ecolor="C0",
-        capsize=3,
-        label="6DOF ensemble: median, p05-p95",
-    )
+    fams = list(families) if families is not None else ["6DOF"] * len(x)
+    order = list(dict.fromkeys(fams))
+    for k, fam in enumerate(order):
+        sel = np.array([f == fam for f in fams])
+        what = "6DOF ensemble: median, p05-p95" + ("" if families is None else f", {fam}")
+        ax.errorbar(
+            x[sel],
+            mid[sel],
+            yerr=[mid[sel] - lo[sel], hi[sel] - mid[sel]],
+            fmt=FAMILY_MARKERS[k % len(FAMILY_MARKERS)],
+            color=f"C{k % 10 if k % 10 != 3 else 9}",  # C3 is the 1DOF colour
+            capsize=3,
+            label=what,
+        )
+    if names is not None:
+        for i in _labelled(mid):
+            ax.annotate(
+                str(names[i]), (x[i], mid[i]), xytext=(4, 3), textcoords="offset points", fontsize=6,
+                color="0.25", parse_math=False,
+            )
     if own is not None:
         ax.plot(own[0], own[1], "s", mfc="none", color="C3", label="1DOF, each fragment's C_D")
     if trend is not None:
@@ -532,8 +575,7 @@ def _quantile_plot(
         text = "\n".join(textwrap.fill(line, 135, subsequent_indent="      ") for line in caption.split("\n"))
         fig.supxlabel(text, fontsize=6.5, x=0.01, ha="left", color="C3" if "warning" in caption else "0.2")
         fig.set_figheight(4.6 + 0.12 * (text.count("\n") + 1))
-    fig.savefig(path, metadata={"Description": caption} if caption else None)
-    return path
+    return fig
 
 
 def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | None = None) -> dict[str, Any]:
@@ -554,6 +596,8 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
     (out_dir / "captions.txt").write_text(caption + "\n", encoding="utf-8")
     done["captions"] = out_dir / "captions.txt"
     info = [one_dof_inputs(client, r) for r in rows]
+    names = [str(r.get("name") or f"fragment {r.get('fragment_id')}") for r in rows]
+    families = [shape_family(r) for r in rows]
     L = np.array([r["characteristic_length_m"] for r in rows])
     m = np.array([r["mass_kg"] for r in rows])
     known = {i: v for i, v in enumerate(info) if v is not None}  # the rows with 1DOF inputs
@@ -595,6 +639,8 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if trend_d is None else (trend_d[0] * 100, trend_d[1], trend_d[2]),
         None if own_d is None else (np.array(own_d[0]) * 100, own_d[1]),
         caption=caption,
+        names=names,
+        families=families,
     )
     done["distance_vs_mass"] = _quantile_plot(
         out_dir / "distance_vs_mass.png",
@@ -609,6 +655,8 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if own_d is None else (np.array(own_d[2]) * 1000, own_d[1]),
         logx=True,
         caption=caption,
+        names=names,
+        families=families,
     )
     if trend_d is None:
         done["skipped"]["distance_trend"] = (
@@ -660,6 +708,8 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if trend_v is None else (trend_v[0] * 100, trend_v[1], trend_v[2]),
         None if own_v is None else (np.array(own_v[0]) * 100, own_v[1]),
         caption=figure_caption([rows[i] for i in keep]),
+        names=[names[i] for i in keep],
+        families=[families[i] for i in keep],
     )
     done["speed_at_range_vs_mass"] = _quantile_plot(
         out_dir / "speed_at_range_vs_mass.png",
@@ -674,6 +724,8 @@ def catalogue_figures(client, rows: list[dict], out_dir, *, range_m: float | Non
         None if own_v is None else (np.array(own_v[2]) * 1000, own_v[1]),
         logx=True,
         caption=figure_caption([rows[i] for i in keep]),
+        names=[names[i] for i in keep],
+        families=[families[i] for i in keep],
     )
     return done
 
