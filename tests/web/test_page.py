@@ -87,3 +87,35 @@ def test_an_ensemble_shows_its_inputs(anon, ranked):
         assert expected in text, (expected, text)
     assert "ensemble" in html.split('class="figures"', 1)[1] and f["name"] in html.split(
         'class="figures"', 1)[1].split("</div>", 1)[0], "the figures are captioned with the fragment's name"
+
+
+def test_ranked_rows_show_their_scenario_and_a_mix_is_flagged(anon, client, ranked):
+    """Issue 25, item 3: the list ranked each fragment by its latest ensemble whatever its launch,
+    stop or environment. Each row now names its scenario (key, launch, stop, environment, n), and
+    a page whose rows mix scenarios says so."""
+    from services.catalog.scenarios import scenario_key
+
+    html = anon.get("/ui", params={"tag": "rank25", "sort": "-distance_p95_m"}).text
+    keys = {scenario_key(v["ensemble"]["spec"]) for v in ranked.values() if "ensemble" in v}
+    assert len(keys) == 1, "the three drag coefficients fly one scenario (cd describes the fragment)"
+    (key,) = keys
+    results = html.split('id="results-heading"', 1)[1].split("</table>", 1)[0]
+    assert results.count(key) == 3 and "stop horizontal_speed_m_s=1200" in results and "; n 6" in results
+    assert "Mixed scenarios" not in html
+
+    r = client.post("/fragments", json={
+        "name": "rank-other-stop", "mass_kg": 0.0333, "tags": ["rank25mix"],
+        "inertia_kg_m2": [[2e-6, 0, 0], [0, 3e-6, 0], [0, 0, 4e-6]],
+    })
+    assert r.status_code in (200, 201), r.text
+    r = client.post("/ensembles", json={
+        "fragment_id": r.json()["id"], "aero": {**DRAG, "cd": 1.0}, "n": 6, "seed": 2,
+        "stop": {"horizontal_speed_m_s": 800.0}, "speed_sigma_m_s": 25.0,
+        "environment": {"gravity": True, "atmosphere": "standard", "start_altitude_m": 1000.0},
+    })
+    other = wait_for(client, r.json()["url"])
+    assert other["status"] == "done"
+    mixed = anon.get("/ui", params={"tag": "rank25", "sort": "-distance_p95_m"}).text
+    assert "Mixed scenarios" not in mixed, "the tag filter keeps one scenario"
+    both = anon.get("/ui", params={"name": "rank-", "sort": "-distance_p95_m"}).text  # both scenarios
+    assert "Mixed scenarios" in both and scenario_key(other["spec"]) in both and key in both

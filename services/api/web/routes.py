@@ -30,6 +30,7 @@ from services.api.ensembles.schemas import EnsemblePublic
 from services.api.fragments.schemas import FragmentPublic
 from services.api.web import listing, render
 from services.api.web.inputs import ensemble_inputs
+from services.catalog import scenarios
 from services.catalog.aero import service as aero
 from services.catalog.blobs.store import BlobNotFound
 from services.catalog.ensembles import creation as ensembles
@@ -53,6 +54,7 @@ LIST_COLUMNS = (
     ("distance_p50_m", "Distance p50 (m)"),
     ("distance_p95_m", "Distance p95 (m)"),
     ("distance_max_m", "Distance max (m)"),
+    (None, "Scenario"),
 )
 
 
@@ -153,7 +155,16 @@ def fragment_list(
     rows, count = listing.list_with_latest_ensemble(
         session=session, sort=sort, offset=(page - 1) * PAGE, limit=PAGE, **filters
     )
-    items = [{"f": FragmentPublic.of(r), "e": EnsemblePublic.of(e) if e else None} for r, e in rows]
+    items = [
+        {
+            "f": FragmentPublic.of(r),
+            "e": EnsemblePublic.of(e) if e else None,
+            "scenario": scenarios.describe(e.spec) if e else None,
+        }
+        for r, e in rows
+    ]
+    # the ranked numbers compare like with like only within one scenario (issue 25, item 3)
+    page_scenarios = sorted({it["scenario"]["key"] for it in items if it["scenario"]})
     query = {
         k: v
         for k, v in {
@@ -198,6 +209,7 @@ def fragment_list(
         hazard_studies=[HazardStudyPublic.of(h) for h in studies],
         n_hazard_studies=n_studies,
         items=items,
+        page_scenarios=page_scenarios,
         count=count,
         errors=errors,
         query=query,
