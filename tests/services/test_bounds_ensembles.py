@@ -210,3 +210,29 @@ def test_a_speed_spread_that_draws_negative_speeds_is_refused(client, settings, 
     ok = client.post("/ensembles", json=_body(fragment, n=4, speed_sigma_m_s=250.0))
     assert ok.status_code == 202, ok.text
     assert wait_for(client, ok.json()["url"])["status"] == "done"
+
+
+@pytest.fixture(scope="module")
+def imported_table(client, fragment):
+    from tests.services.test_issue9_warnings import drag_table_csv
+
+    r = client.post(f"/fragments/{fragment['id']}/aero-databases:import",
+                    files={"file": ("bounds-table.csv", drag_table_csv(), "text/csv")})
+    assert r.status_code in (200, 201), r.text
+    return wait_for(client, f"/fragments/{fragment['id']}/aero-databases/{r.json()['id']}")
+
+
+def test_rate_damping_on_a_table_without_rate_derivatives_is_refused(client, settings, fragment,
+                                                                     imported_table):
+    assert imported_table["status"] == "ready", imported_table
+    body = _body(fragment, aero={"kind": "table", "rate_damping": True},
+                 aero_database_id=imported_table["id"])
+    # before: accepted, and every batch failed ("rate_damping is on but the coefficient table has no
+    # damping derivatives")
+    _refused(client, settings, body, "aero.rate_damping", "no rate (damping) derivatives",
+             "rate_damping false")
+    # the same table without rate damping flies
+    ok = client.post("/ensembles", json=_body(fragment, n=4, aero={"kind": "table"},
+                                              aero_database_id=imported_table["id"]))
+    assert ok.status_code == 202, ok.text
+    assert wait_for(client, ok.json()["url"])["status"] == "done"

@@ -73,7 +73,8 @@ MAX_SPEED_SIGMA_FRACTION = 1.0 / 9.0
 def check_flight(spec: EnsembleSpec) -> None:
     """Refuse flights that are valid numbers but cannot give a useful answer (Invalid, naming the
     field): an initial speed above :data:`MAX_INITIAL_SPEED_M_S` or a speed spread that draws
-    non-positive speeds (both failed every batch in the worker), a stop speed at or above the
+    non-positive speeds (both failed every batch in the worker), rate damping with a table that
+    has no rate derivatives (the same), a stop speed at or above the
     initial speed (every member stops at distance 0), an RK4 step above :data:`MAX_RK4_DT_S` or
     longer than the stop time."""
     stops = spec.config.stops
@@ -105,6 +106,13 @@ def check_flight(spec: EnsembleSpec) -> None:
             f"horizontal (x) speed {v0[0]:g} m/s (initial.velocity_m_s): every member would "
             "stop at once",
             field="stop.horizontal_speed_m_s",
+        )
+    if spec.config.rate_damping and getattr(spec.aero, "damping", "none needed") is None:
+        raise Invalid(
+            "aero.rate_damping is true but the coefficient table (aero_database_id) has no rate "
+            "(damping) derivatives: set rate_damping false, or use a table built with them (every "
+            "batch failed in the worker)",
+            field="aero.rate_damping",
         )
     integ = spec.config.integrator
     if integ.method == "rk4":
