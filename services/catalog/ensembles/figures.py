@@ -26,6 +26,17 @@ FIGURES = (
 )
 
 
+def figure_title(*, session: Session, ensemble: Ensemble, members: int) -> str:
+    """``"<fragment name>, ensemble 9 (30 members)"``: the fragment's name first (the figures said
+    only "ensemble 9"), its ``$`` escaped so that matplotlib draws it as text, not math markup."""
+    from services.catalog.fragments.models import Fragment
+
+    fragment = session.get(Fragment, ensemble.fragment_id)
+    name = fragment.name if fragment is not None and fragment.name else f"fragment {ensemble.fragment_id}"
+    name = name.replace("\n", " ").replace("$", r"\$")
+    return f"{name}, ensemble {ensemble.id} ({members} members)"
+
+
 def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: str) -> bytes:
     """A study figure of the ensemble's members (``fragmodel.plots.ensemble``) as PNG bytes."""
     if name not in FIGURES:
@@ -41,7 +52,7 @@ def figure_png(*, session: Session, blobs: BlobStore, ensemble: Ensemble, name: 
         from fragmodel.plots import ensemble as plots
     except ImportError as exc:  # pragma: no cover - plots are part of the package
         raise NotAvailable(f"figures are not available: {exc}") from None
-    title = f"ensemble {ensemble.id} ({len(results)} members)"
+    title = figure_title(session=session, ensemble=ensemble, members=len(results))
     png = io.BytesIO()  # drawn in memory: the plots write to a binary file-like object
     try:
         if name == "distance_histogram":
