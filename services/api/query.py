@@ -522,14 +522,14 @@ def _labelled(mid: np.ndarray) -> list[int]:
     return order[:half] + order[-half:]
 
 
-def _quantile_plot(path: Path, *args, caption="", **kwargs) -> Path:
+def _quantile_plot(path: Path, *args: Any, caption: str = "", **kwargs: Any) -> Path:
     fig = quantile_figure(*args, caption=caption, **kwargs)
     fig.savefig(path, metadata={"Description": caption} if caption else None)
     return path
 
 
 def quantile_figure(
-    x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, logx=False, caption="",
+    x, lo, mid, hi, xlabel, ylabel, title, trend=None, own=None, *, logx=False, caption="",
     names=None, families=None,
 ):
     """One cross-fragment figure: each fragment's median with its p05-p95 bar, one marker and

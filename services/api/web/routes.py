@@ -155,7 +155,7 @@ def fragment_list(
     rows, count = listing.list_with_latest_ensemble(
         session=session, sort=sort, offset=(page - 1) * PAGE, limit=PAGE, **filters
     )
-    items = [
+    items: list[dict[str, Any]] = [
         {
             "f": FragmentPublic.of(r),
             "e": EnsemblePublic.of(e) if e else None,
@@ -164,7 +164,7 @@ def fragment_list(
         for r, e in rows
     ]
     # the ranked numbers compare like with like only within one scenario (issue 25, item 3)
-    page_scenarios = sorted({it["scenario"]["key"] for it in items if it["scenario"]})
+    page_scenarios = sorted({str(it["scenario"]["key"]) for it in items if it["scenario"]})
     query = {
         k: v
         for k, v in {
