@@ -236,3 +236,24 @@ def test_rate_damping_on_a_table_without_rate_derivatives_is_refused(client, set
                                               aero_database_id=imported_table["id"]))
     assert ok.status_code == 202, ok.text
     assert wait_for(client, ok.json()["url"])["status"] == "done"
+
+
+def test_a_table_of_another_fragment_or_one_not_ready_is_refused(client, settings, fragment, imported_table):
+    """Already refused before this issue (kept here with the other submission checks): a table
+    of another fragment (422 naming aero_database_id) and a table still being computed (409)."""
+    other = client.post(
+        "/fragments",
+        files={"mesh": ("bounds-other.stl", box_stl((0.012, 0.011, 0.01)), "model/stl")},
+        data={"length_unit": "m", "density_kg_m3": "7800", "name": "bounds-other"},
+    ).json()
+    before = _counts(settings)
+    r = client.post("/ensembles", json=_body(other, aero=None, aero_database_id=imported_table["id"]))
+    assert r.status_code == 422 and r.json()["error"]["field"] == "aero_database_id", r.text
+    assert "belongs to fragment" in r.json()["error"]["message"]
+    assert _counts(settings) == before
+    building = client.post(f"/fragments/{other['id']}/aero-databases",
+                           json={"method": "newtonian", "mach": [3.0], "step_deg": 15.0})
+    assert building.status_code == 202, building.text
+    r = client.post("/ensembles", json=_body(other, aero=None, aero_database_id=building.json()["id"]))
+    if client.get(building.json()["url"]).json()["status"] != "ready":
+        assert r.status_code == 409 and "not ready" in r.json()["error"]["message"], r.text
