@@ -83,8 +83,9 @@ def write_csv(table: CoefficientTable, path) -> None:
 def _write_csv(table: CoefficientTable, fh) -> None:
     fh.write(f"# format = {CSV_FORMAT}\n")
     fh.write(f"# method = {table.method}\n")
-    if table.fragment.get("name"):
-        fh.write(f"# name = {table.fragment['name']}\n")
+    if table.fragment.get("name"):  # one line: a newline in a name ended the header (unreadable file)
+        name = " ".join(str(table.fragment["name"]).splitlines())
+        fh.write(f"# name = {name}\n")
     fh.write(f"# reference_area_m2 = {table.reference_area_m2!r}\n")
     fh.write(f"# reference_length_m = {table.reference_length_m!r}\n")
     fh.write("# moment_center_m = " + " ".join(repr(float(x)) for x in table.moment_center_m) + "\n")

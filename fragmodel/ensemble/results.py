@@ -228,6 +228,8 @@ class MemberResults:
     def _write_csv(self, fh) -> None:
         import csv
 
+        from fragmodel.textsafe import csv_cell
+
         flat = self.flat_columns()
         names = list(flat)
         w = csv.writer(fh)
@@ -238,8 +240,8 @@ class MemberResults:
                 v = flat[k][i]
                 if isinstance(v, float | np.floating):
                     row.append(repr(float(v)))
-                else:
-                    row.append(v)
+                else:  # a label like "=HYPERLINK(...)" must not run in a spreadsheet
+                    row.append(csv_cell(str(v)) if isinstance(v, str | np.str_) else v)
             w.writerow(row)
 
     @classmethod

@@ -1095,7 +1095,7 @@ def _inside(out: Path, p: Path) -> Path:
 
 
 def _write_csv(path: Path, columns: tuple, rows: list[dict]) -> None:
-    from services.api.query import csv_cell
+    from fragmodel.textsafe import csv_cell
 
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)

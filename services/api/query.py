@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from fragmodel.textsafe import csv_cell
+
 #: The scenario beside every ranked number (:mod:`services.catalog.scenarios`): its key, the
 #: whole description on one line, and the launch speed, stop conditions and environment apart.
 SCENARIO_COLUMNS = ("scenario_key", "scenario", "launch_speed_m_s", "stop_condition", "environment")
@@ -252,20 +254,6 @@ def warning_columns(warnings: list[dict] | None) -> dict:
         if w.get("kind") == "mach_clamped":
             out["mach_clamped_evaluations"] += int(w.get("evaluations") or 0)
     return out
-
-
-#: A text cell starting with one of these is a formula to a spreadsheet (OWASP, CSV injection).
-FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
-
-
-def csv_cell(v):
-    """A value as a CSV cell: None empty, a text that a spreadsheet would run as a formula
-    prefixed with a single quote (OWASP's rule), anything else unchanged."""
-    if v is None:
-        return ""
-    if isinstance(v, str) and v.startswith(FORMULA_PREFIXES):
-        return "'" + v
-    return v
 
 
 def terminal_safe(text) -> str:

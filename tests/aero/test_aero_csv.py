@@ -31,6 +31,19 @@ def test_csv_round_trip_exact(tmp_path):
     assert u.method == "newtonian" and u.fragment == {"name": "frag"}
 
 
+@pytest.mark.parametrize("name", ["line one\nline two", "cr\r\nlf", "=cmd|' /C calc'!A0"])
+def test_a_name_with_newlines_still_exports_a_readable_table(tmp_path, name):
+    """Issue 25, item 10: a newline in the fragment's name broke the header line, and the export
+    no longer imported. The name is written on one line; the table reads back exactly."""
+    t = table()
+    t.fragment["name"] = name
+    p = tmp_path / "t.csv"
+    t.to_csv(p)
+    u = CoefficientTable.from_csv(p)
+    assert np.array_equal(u.coefficients, t.coefficients)
+    assert u.fragment["name"] == " ".join(name.splitlines())
+
+
 def lines_of(tmp_path, t=None):
     t = t or table(machs=(3.0,))
     p = tmp_path / "good.csv"

@@ -79,6 +79,23 @@ def test_parquet_and_csv_round_trip(full, tmp_path):
     assert float(rows[1]["initial_quaternion_w"]) == res["initial_quaternion"][1, 0]
 
 
+def test_csv_text_cells_cannot_run_as_formulas(full, tmp_path):
+    """Issue 25, item 10: a label starting with = + - @ went unchanged into the members CSV, where
+    a spreadsheet runs it. Text cells get a leading quote (OWASP); numbers (negative ones too) and
+    the Parquet file are unchanged."""
+    bad = '=HYPERLINK("http://x.invalid","open")'
+    res = full.with_case(bad, analysis="-orientation")
+    res.to_csv(tmp_path / "m.csv")
+    with open(tmp_path / "m.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["case"] for r in rows} == {"'" + bad} and {r["analysis"] for r in rows} == {"'-orientation"}
+    negative = [k for k, v in full.flat_columns().items() if v.dtype.kind == "f" and (v < 0).any()]
+    assert negative, "the fixture has negative numbers to keep"
+    assert float(rows[0][negative[0]]) == full.flat_columns()[negative[0]][0], "a number keeps its sign"
+    res.to_parquet(tmp_path / "m.parquet")
+    assert set(pq.read_table(tmp_path / "m.parquet").column("case").to_pylist()) == {bad}
+
+
 def test_study_uses_all_cores_above_the_small_batch_size_with_the_same_members(spec, full, monkeypatch):
     """Without --workers a batch over ``one_core_up_to`` flies on every core (fly_batch's threads:
     no pool to start), a smaller one or a one-core machine on one; no member changes."""

@@ -275,3 +275,22 @@ def test_the_hazard_ranking_across_fragments(client):
     ordered = [x["terminal_energy_j"] for x in got["data"] if x["terminal_energy_j"] is not None]
     assert ordered == sorted(ordered, reverse=True)
     assert client.get("/catalogue/hazard?sort=colour").status_code == 422
+
+
+def test_members_csv_cells_cannot_run_as_formulas(client):
+    """Issue 25, item 10: a shape's name is the user's text and went unchanged into the members
+    CSV; a spreadsheet would run ``=...`` as a formula. Text cells get a leading quote; numbers
+    (negative coordinates included) are unchanged."""
+    import csv
+
+    bad = "=HYPERLINK(1)"
+    tree = _tree(12, 31, shapes=[{"kind": "chunky", "seed": 1, "name": bad}])
+    study = _done(client, tree)
+    r = client.get(f"{study['url']}/members?format=csv")
+    assert r.status_code == 200, r.text
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert rows and {row["shape"] for row in rows} == {"'" + bad}
+    assert _members(client, study).column("shape").to_pylist() == [bad] * len(rows), "Parquet as given"
+    others = [v for row in rows for k, v in row.items() if k != "shape" and v]
+    assert any(v.startswith("-") for v in others), "the study has negative numbers"
+    assert not any(v.startswith("'") for v in others), "numbers, negative ones too, are not quoted"

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, BackgroundTasks, Depends, Query, Response
 
 from fragmodel.hazard.criteria import HAZARDOUS_ENERGY_J
+from fragmodel.textsafe import csv_cell
 from services.api.common import Id, Limit, Offset, queued
 from services.api.deps import (
     BlobsDep,
@@ -213,8 +214,13 @@ def get_hazard_members(
         for name, typ in zip(table.column_names, table.schema.types, strict=True)
         if not pa.types.is_list(typ) and not pa.types.is_large_list(typ)
     ]
+    table = table.select(flat)
+    for i, typ in enumerate(table.schema.types):  # shape names are the user's text (CSV injection)
+        if pa.types.is_string(typ) or pa.types.is_large_string(typ):
+            safe = [None if v is None else csv_cell(v) for v in table.column(i).to_pylist()]
+            table = table.set_column(i, table.schema.field(i), pa.array(safe, type=typ))
     out = io.BytesIO()
-    pacsv.write_csv(table.select(flat), out)
+    pacsv.write_csv(table, out)
     return Response(
         out.getvalue(),
         media_type="text/csv",
