@@ -76,11 +76,13 @@ def _m(v) -> str:
 
 
 def _report(client, study, args) -> int:
+    from services.api.query import terminal_safe
+
     if args.json:
         print(study.model_dump_json())
         return 1 if study.status == "failed" else 0
     line = f"hazard study {study.id}: {study.status}, {study.n_done} of {study.n_requested} members"
-    print(line + (f": {study.error}" if study.error else ""))
+    print(line + (f": {terminal_safe(study.error)}" if study.error else ""))
     if study.summary_n:
         s = client.hazard_summary(study.id)
         h = s.get("hfd_m") or {}
@@ -90,7 +92,7 @@ def _report(client, study, args) -> int:
         for label, key in (("TP-12 closed form", "tp12"), ("policy (DoD / 14 CFR 420)", "policy")):
             print(f"{label}: {_m((s.get(key) or {}).get('hfd_m'))}")
         for w in s.get("warnings") or []:
-            print(f"warning: {w}")
+            print(f"warning: {terminal_safe(w)}")  # warnings name the user's shapes
     return 1 if study.status == "failed" else 0
 
 

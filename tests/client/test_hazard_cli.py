@@ -117,3 +117,22 @@ def test_a_mesh_shape_in_the_toml_is_uploaded_as_a_catalogue_fragment(embedded, 
         frag = cat.get_fragment(shape["fragment_id"])
         assert frag.name == "chunk" and study.shapes[0]["mass_kg"] == pytest.approx(frag.mass_kg, rel=1e-12)
         assert cat.hazard_summary(study.id)["members_by_shape"] == {"chunk": 50}
+
+
+def test_status_lines_escape_control_characters(capsys):
+    """Issue 25, item 10: a study's error and warnings carry the user's shape names; an ANSI escape
+    in one must not reach the terminal raw."""
+    from types import SimpleNamespace
+
+    from services.api.hazard_cli import _report
+
+    class Summary:
+        def hazard_summary(self, study_id):
+            return {"hfd_m": {"value": 12.0}, "warnings": ["shape '\x1b[2Jevil' flew outside its table"]}
+
+    study = SimpleNamespace(id=7, status="failed", n_done=3, n_requested=5, summary_n=3,
+                            error="shape 'x\x1b[31m' \r failed")
+    assert _report(Summary(), study, SimpleNamespace(json=False)) == 1
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "\r" not in out
+    assert "\\x1b[31m" in out and "\\x1b[2Jevil" in out
