@@ -67,12 +67,6 @@ class Settings(BaseSettings):
     history_page_samples : most history samples in one response of the history endpoint
     http_keep_alive_timeout_s, http_request_timeout_s : ``fragcat serve`` closes a connection idle
         this long between requests, or one whose request has not fully arrived after this long
-    min_dt_s, max_member_steps, max_ensemble_steps, max_drift_stations, max_history_samples : bounds
-        of one ensemble request (smallest RK4 step, largest ``integrator.max_steps``, estimated
-        member-steps, drift stations, history samples per member; docs/service.md "Limits")
-    history_page_samples : most history samples in one response of the history endpoint
-    http_keep_alive_timeout_s, http_request_timeout_s : ``fragcat serve`` closes a connection idle
-        this long between requests, or one whose request has not fully arrived after this long
     ensemble_batch_size : members per ensemble job; unset (the default), each ensemble's jobs are
         sized from the measured cost of its first (probe) job to ``ensemble_job_target_s``
     ensemble_job_target_s : seconds of computation per ensemble job when sized from cost
@@ -118,16 +112,6 @@ class Settings(BaseSettings):
     max_json_bytes: int = Field(default=1024 * 1024, gt=0)
     max_mesh_faces: int = Field(default=200_000, ge=4)
     max_ensemble_members: int = Field(default=100_000, ge=1)
-    # bounds of one ensemble request (services/catalog/ensembles/limits.py; docs/service.md "Limits")
-    min_dt_s: float = Field(default=1e-7, gt=0)
-    max_member_steps: int = Field(default=100_000_000, ge=1)
-    max_ensemble_steps: int = Field(default=500_000_000_000, ge=1)
-    max_drift_stations: int = Field(default=200, ge=0)
-    max_history_samples: int = Field(default=5_000_000, ge=2)
-    history_page_samples: int = Field(default=50_000, ge=1)
-    # idle / slow HTTP connections of `fragcat serve` (docs/service.md "Limits")
-    http_keep_alive_timeout_s: float = Field(default=5.0, gt=0)
-    http_request_timeout_s: float = Field(default=30.0, gt=0)
     # bounds of one ensemble request (services/catalog/ensembles/limits.py; docs/service.md "Limits")
     min_dt_s: float = Field(default=1e-7, gt=0)
     max_member_steps: int = Field(default=100_000_000, ge=1)
