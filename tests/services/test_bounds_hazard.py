@@ -56,3 +56,23 @@ def test_the_cost_of_a_fixed_step_study_is_bounded(client, settings):
                    "flight.dt_s"):
         assert needle in msg, (needle, msg)
     assert _studies(settings) == before
+
+
+@pytest.mark.parametrize(
+    "section, values, key, needle",
+    [
+        ("grid", {"sectors": 10**7}, "grid.sectors", "360"),
+        ("output", {"bootstrap": 10**9}, "output.bootstrap", "2000"),
+    ],
+)
+def test_the_map_and_the_bootstrap_are_bounded(client, settings, section, values, key, needle):
+    """10^7 azimuth sectors (a map of 10^7 x rings cells) or 10^9 bootstrap resamples (each one
+    over every member) were accepted."""
+    tree = _tree()
+    tree[section] = values
+    before = _studies(settings)
+    r = client.post("/hazard-studies", json=tree)
+    assert r.status_code == 422, r.text
+    err = r.json()["error"]
+    assert key in err["message"] and needle in err["message"], err
+    assert _studies(settings) == before

@@ -109,6 +109,10 @@ HAZARD_MAX_DT_S = 0.01
 HAZARD_MAX_TIME_S = 3600.0
 HAZARD_MIN_LENGTHS_PER_STEP = 0.1
 HAZARD_MIN_RAD_PER_STEP = 0.01
+#: Output and summary bounds: azimuth sectors of the map (one a degree; the default 12) and
+#: bootstrap resamples (each one recomputes the summary over every member; the default 200).
+HAZARD_MAX_SECTORS = 360
+HAZARD_MAX_BOOTSTRAP = 2000
 
 
 class HazardFlight(BaseModel):
@@ -150,7 +154,7 @@ class HazardGrid(BaseModel):
     r_min_m: Num | None = Field(None, description="innermost ring edge, m (5)")
     r_max_m: Num | None = Field(None, description="the rings reach at least this, m (5000)")
     growth: Num | None = Field(None, description="ring edges r_min (1 + growth)^k (0.10)")
-    sectors: Int | None = Field(None, description="azimuth sectors (12)")
+    sectors: Int | None = Field(None, ge=1, le=HAZARD_MAX_SECTORS, description="azimuth sectors (12)")
     inflight_band_deg: Pair | None = Field(
         None, description="elevation band counted in flight, deg ([-10, 10])"
     )
@@ -171,7 +175,9 @@ class HazardCriteria(BaseModel):
 
 class HazardOutput(BaseModel):
     model_config = _FORBID
-    bootstrap: Int | None = Field(None, description="resamples for the 95 % intervals (200; 0 = none)")
+    bootstrap: Int | None = Field(
+        None, ge=0, le=HAZARD_MAX_BOOTSTRAP, description="resamples for the 95 % intervals (200; 0 = none)"
+    )
 
 
 class HazardStudyCreate(BaseModel):
