@@ -76,3 +76,17 @@ def test_the_map_and_the_bootstrap_are_bounded(client, settings, section, values
     err = r.json()["error"]
     assert key in err["message"] and needle in err["message"], err
     assert _studies(settings) == before
+
+
+def test_the_bundled_hazard_examples_are_within_the_bounds():
+    import glob
+    import tomllib
+
+    from services.api.hazard.schemas import HazardStudyCreate
+    from tests.services.conftest import REPO
+
+    files = sorted(glob.glob(str(REPO / "examples" / "hazard-*.toml")))
+    assert len(files) >= 2
+    for path in files:
+        with open(path, "rb") as fh:
+            HazardStudyCreate.model_validate(tomllib.load(fh))  # raises on a bound
