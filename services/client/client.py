@@ -477,10 +477,19 @@ class CatalogueClient:
         )
 
     def history(self, ensemble_id: int, member_index: int) -> HistoryPublic:
-        """The decimated time history of one member (when ``options.history_every > 0``)."""
-        return HistoryPublic.model_validate(
-            self._get(f"/ensembles/{int(ensemble_id)}/members/{int(member_index)}/history")
-        )
+        """The decimated time history of one member (when ``output.history_every > 0``), whole:
+        the endpoint answers pages of at most ``FRAGCAT_HISTORY_PAGE_SAMPLES`` samples, which are
+        followed (``next_offset``) and joined here."""
+        url = f"/ensembles/{int(ensemble_id)}/members/{int(member_index)}/history"
+        page = HistoryPublic.model_validate(self._get(url))
+        whole = page.model_copy(deep=True)
+        while page.next_offset is not None:
+            page = HistoryPublic.model_validate(self._get(url, offset=page.next_offset))
+            for key in ("time_s", "position_m", "velocity_m_s", "quaternion", "omega_body_rad_s"):
+                getattr(whole, key).extend(getattr(page, key))
+        whole.offset, whole.next_offset = 0, None
+        whole.limit = len(whole.time_s)
+        return whole
 
     def figure(self, ensemble_id: int, name: str = "distance_histogram") -> bytes:
         """A study figure as PNG bytes (``FIGURE_NAMES``)."""

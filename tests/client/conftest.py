@@ -39,7 +39,10 @@ class Server:
 def embedded(tmp_path_factory):
     # one server for every test here (a fresh one costs ~15 s: migrations, start, the first job's
     # worker process and its compilation); tests count what they add, never absolute totals
-    srv = EmbeddedServer(tmp_path_factory.mktemp("embedded"), FRAGCAT_ENSEMBLE_BATCH_SIZE="2").start()
+    # history pages of 7 samples, so that the client's history() must follow next_offset
+    srv = EmbeddedServer(
+        tmp_path_factory.mktemp("embedded"), FRAGCAT_ENSEMBLE_BATCH_SIZE="2", FRAGCAT_HISTORY_PAGE_SAMPLES="7"
+    ).start()
     yield Server(srv.url, srv.key, "sqlite")
     log = srv.stop()
     assert "Traceback" not in log, log[-3000:]
@@ -51,7 +54,7 @@ def postgres(settings, api_key):  # noqa: F811 - the imported fixtures
 
     from services.api.app import create_app
 
-    app = create_app(settings.model_copy(update={"ensemble_batch_size": 4}))
+    app = create_app(settings.model_copy(update={"ensemble_batch_size": 4, "history_page_samples": 7}))
     port = free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, name="uvicorn-client-tests", daemon=True)

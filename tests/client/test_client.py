@@ -77,6 +77,11 @@ def test_workflow_typed_and_deduplicated(catalogue):
         assert far.count == 8 and far.data[0].distance_m == max(r["distance_m"] for r in records)
         hist = cat.history(ens.id, 0)
         assert len(hist.time_s) >= 2 and hist.time_s[0] == 0.0
+        # the server pages histories (7 samples here); the client joins the pages, whole and in order
+        raw = httpx.get(f"{catalogue.url}/ensembles/{ens.id}/members/0/history").json()
+        assert raw["limit"] == 7 and raw["count"] > 7 and raw["next_offset"] == 7, raw["count"]
+        assert len(hist.time_s) == len(hist.position_m) == raw["count"] and hist.next_offset is None
+        assert hist.time_s[:7] == raw["time_s"] and hist.time_s == sorted(set(hist.time_s))
         assert cat.member(ens.id, 3).member_index == 3
         assert cat.figure(ens.id, "distance_histogram").startswith(PNG)
 
