@@ -30,6 +30,7 @@ from services.catalog.ensembles.summaries import (
     compute_summary,
     refresh_summary,
 )
+from services.catalog.jobs import slices
 from services.catalog.jobs.context import JobCancelled, JobContext
 from services.catalog.jobs.models import Job
 
@@ -98,37 +99,18 @@ def _plan_rest(ctx: JobContext, session: Session, ensemble: Ensemble, results, w
     )
 
 
-#: seconds of flight between two checks that the batch's job still exists (a deleted ensemble
-#: stops its running batches within about this long, plus one slice)
-CANCEL_CHECK_S = 1.0
-#: fewest and most members flown between two checks (two lane groups of the kernel; the most
-#: is a multiple of the kernel's 256-member calls, so large slices fly exactly as one call did)
-SLICE_MIN_MEMBERS = 64
-SLICE_MAX_MEMBERS = 4096
-
-
 def fly_in_slices(ctx: JobContext, spec: EnsembleSpec, indices: np.ndarray):
-    """``run_members`` over ``indices`` in slices of about :data:`CANCEL_CHECK_S` seconds each
-    (sized from the slices already flown), checking between slices that the job is still this
-    worker's (:meth:`JobContext.check_still_owned`: a deleted ensemble raises JobCancelled). A
-    member's result does not depend on the slicing (its own seed, its own integration)."""
+    """``run_members`` over ``indices`` in slices (:func:`services.catalog.jobs.slices.fly_in_slices`:
+    a deleted ensemble stops its running batches within about a second)."""
     from fragmodel.ensemble.results import MemberResults
     from fragmodel.ensemble.run import run_members
 
-    parts = []
-    pos, size = 0, SLICE_MIN_MEMBERS
-    while True:
-        chunk = indices[pos : pos + size]
-        t = time.perf_counter()
-        parts.append(run_members(spec, indices=chunk, workers=1, progress=False))
-        per_member = (time.perf_counter() - t) / max(1, len(chunk))
-        pos += len(chunk)
-        if pos >= len(indices):
-            break
-        ctx.check_still_owned()
-        size = int(CANCEL_CHECK_S / max(per_member, 1e-9))
-        size = max(SLICE_MIN_MEMBERS, min(SLICE_MAX_MEMBERS, size // SLICE_MIN_MEMBERS * SLICE_MIN_MEMBERS))
-    return parts[0] if len(parts) == 1 else MemberResults.concat(parts)
+    return slices.fly_in_slices(
+        ctx,
+        lambda chunk: run_members(spec, indices=chunk, workers=1, progress=False),
+        indices,
+        MemberResults.concat,
+    )
 
 
 def run_batch(ctx: JobContext) -> list[int]:

@@ -19,9 +19,11 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from services.catalog.db import insert_or_skip, utcnow
+from services.catalog.errors import NotFound
 from services.catalog.hazard import service as S
 from services.catalog.hazard.models import HazardBatch, HazardStudy
-from services.catalog.jobs.context import JobContext
+from services.catalog.jobs import slices
+from services.catalog.jobs.context import JobCancelled, JobContext
 from services.catalog.jobs.models import Job
 
 log = logging.getLogger("fragcat.hazard")
@@ -127,6 +129,7 @@ def _models(session: Session, ctx: JobContext, study: HazardStudy) -> tuple:
 def run_batch(ctx: JobContext) -> list[int]:
     """Fly members ``[start, stop)``; store them once; the batch that completes the study's count
     enqueues its assembly."""
+    from fragmodel.hazard.result import HazardMembers
     from fragmodel.hazard.run import fly_members
 
     p = ctx.payload
@@ -135,14 +138,25 @@ def run_batch(ctx: JobContext) -> list[int]:
         study = S.get_study(session=session, study_id=ctx.study)
         config, source, grid, models = _models(session, ctx, study)
     t0 = time.perf_counter()
-    members, _notes = fly_members(config, source, models, grid, np.arange(start, stop), workers=1)
+    # in slices of about a second, checking between two that the job still exists: a deleted
+    # study stops its running batches (its jobs' rows go with it)
+    members = slices.fly_in_slices(
+        ctx,
+        lambda chunk: fly_members(config, source, models, grid, chunk, workers=1)[0],
+        np.arange(start, stop),
+        HazardMembers.concat,
+    )
     wall = time.perf_counter() - t0
     data = members.to_npz_bytes()
+    ctx.check_still_owned()  # a study deleted during the last slice: stop before writing
     with ctx.sessions.begin() as session:
         # the blob (megabytes) is written before the study's row is locked: batches of one study
         # serialise only on the counter below, not on each other's file writes
         sha = ctx.blobs.put(session=session, data=data, media_type=S.MEMBERS_MEDIA_TYPE)
-        study = S.lock(session, ctx.study)
+        try:
+            study = S.lock(session, ctx.study)
+        except NotFound:  # deleted between the check and the lock: nothing is recorded
+            raise JobCancelled(f"hazard study {ctx.study} was deleted while job {ctx.job_id} flew") from None
         inserted = session.scalar(
             insert_or_skip(session, HazardBatch, index_elements=["study_id", "start"])
             .values(study_id=study.id, start=start, stop=stop, members_sha256=sha, compute_time_s=wall)
