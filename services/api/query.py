@@ -543,8 +543,13 @@ def quantile_figure(
     if names is not None:
         for i in _labelled(mid):
             ax.annotate(
-                str(names[i]), (x[i], mid[i]), xytext=(4, 3), textcoords="offset points", fontsize=6,
-                color="0.25", parse_math=False,
+                terminal_safe(names[i]),  # escaped: a raw ESC is a missing glyph (and a warning)
+                (x[i], mid[i]),
+                xytext=(4, 3),
+                textcoords="offset points",
+                fontsize=6,
+                color="0.25",
+                parse_math=False,
             )
     if own is not None:
         ax.plot(own[0], own[1], "s", mfc="none", color="C3", label="1DOF, each fragment's C_D")

@@ -47,3 +47,8 @@ def test_many_points_label_the_extremes_only():
     labels = {t.get_text() for t in fig.axes[0].texts}
     assert len(labels) == MAX_POINT_LABELS
     assert {"f0", f"f{n - 1}"} <= labels and f"f{n // 2}" not in labels
+
+
+def test_control_characters_in_names_are_drawn_escaped():
+    fig = _draw(2, ["a\x1b[31mred", "b"], ["chunky", "chunky"])
+    assert sorted(t.get_text() for t in fig.axes[0].texts) == ["a\\x1b[31mred", "b"]
