@@ -206,7 +206,8 @@ class MemberResults:
 
     def to_csv(self, path) -> Path | BinaryIO:
         """Write a CSV file (one row per member; floats with 17 significant digits, so the
-        values read back are bit-identical).
+        values read back are bit-identical; angular speeds and rates in deg/s, their columns
+        named ``..._deg_s``, where the arrays and Parquet hold rad/s).
 
         ``path``: a file name (returns a :class:`~pathlib.Path`) or a binary file-like object
         with ``write``, e.g. ``io.BytesIO`` (UTF-8 text written at its position, left open,
@@ -230,7 +231,15 @@ class MemberResults:
 
         from fragmodel.textsafe import csv_cell
 
-        flat = self.flat_columns()
+        # a spreadsheet's angular speeds in deg/s, as the report, the summaries, the page and the
+        # catalogue's statistics.csv give them (one unit per quantity in what people read; issue
+        # 25, item 7); Parquet and the API keep the library's SI rad/s, the unit in every name
+        flat = {
+            (k.replace("_rad_s", "_deg_s") if "_rad_s" in k else k): (
+                np.degrees(np.asarray(v, dtype=float)) if "_rad_s" in k else v
+            )
+            for k, v in self.flat_columns().items()
+        }
         names = list(flat)
         w = csv.writer(fh)
         w.writerow(names)

@@ -79,6 +79,24 @@ def test_parquet_and_csv_round_trip(full, tmp_path):
     assert float(rows[1]["initial_quaternion_w"]) == res["initial_quaternion"][1, 0]
 
 
+def test_csv_angular_speeds_are_in_deg_s(full, tmp_path):
+    """Issue 25, item 7: the members CSV gave angular speeds in rad/s where the report, the
+    summaries, the page and statistics.csv give deg/s. The CSV now carries deg/s (column names
+    ``..._deg_s``); Parquet keeps the library's rad/s."""
+    full.to_csv(tmp_path / "m.csv")
+    with open(tmp_path / "m.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    header = list(rows[0])
+    assert not [h for h in header if "rad_s" in h], header
+    assert "final_angular_speed_deg_s" in header and "initial_omega_body_deg_s_x" in header
+    assert any(h.startswith("station_angular_speed_deg_s@") for h in header)
+    for i, r in enumerate(rows):
+        assert float(r["final_angular_speed_deg_s"]) == pytest.approx(
+            np.degrees(full["final_angular_speed_rad_s"][i]), rel=1e-15)
+    full.to_parquet(tmp_path / "m.parquet")
+    assert "final_angular_speed_rad_s" in pq.read_table(tmp_path / "m.parquet").column_names
+
+
 def test_csv_text_cells_cannot_run_as_formulas(full, tmp_path):
     """Issue 25, item 10: a label starting with = + - @ went unchanged into the members CSV, where
     a spreadsheet runs it. Text cells get a leading quote (OWASP); numbers (negative ones too) and
