@@ -16,7 +16,7 @@ import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, "/work/main")
-from tests.client.test_generated_client import GENERATOR_CONFIG, _work_around_unset_import
+from tests.client.test_generated_client import GENERATOR_CONFIG
 from tests.services.conftest import create_database
 from tests.worker.conftest import FRAGCAT, REPO, RedisServer, free_port, wait_until
 
@@ -85,30 +85,27 @@ gen = subprocess.run(
     text=True,
 )
 assert gen.returncode == 0, gen.stdout + gen.stderr
-_work_around_unset_import(tmp / "gen")
 sys.path.insert(0, str(tmp / "gen"))
 from fragment_trajectory_catalogue_client import AuthenticatedClient
 from fragment_trajectory_catalogue_client.api.aero_databases import create_aero_database, get_aero_database
 from fragment_trajectory_catalogue_client.api.ensembles import create_ensemble, get_ensemble
-from fragment_trajectory_catalogue_client.api.fragments import create_fragment
+from fragment_trajectory_catalogue_client.api.fragments import upload_fragment
 from fragment_trajectory_catalogue_client.models import (
     AeroDatabaseCreate,
-    CreateFragmentFilesBody,
     EnsembleCreate,
-)
-from fragment_trajectory_catalogue_client.models.create_fragment_files_body_length_unit import (
-    CreateFragmentFilesBodyLengthUnit,
+    UploadFragmentBody,
+    UploadFragmentBodyLengthUnit,
 )
 from fragment_trajectory_catalogue_client.types import File
 
 from fragmodel.geometry import example_fragment_path
 
 c = AuthenticatedClient(base_url=base, token=key, prefix="", auth_header_name="X-API-Key", timeout=60)
-frag = create_fragment.sync(
+frag = upload_fragment.sync(  # the stock generated client, unpatched (issue 25, item 6)
     client=c,
-    body=CreateFragmentFilesBody(
+    body=UploadFragmentBody(
         mesh=File(payload=open(example_fragment_path(), "rb"), file_name="example.stl"),
-        length_unit=CreateFragmentFilesBodyLengthUnit.MM,
+        length_unit=UploadFragmentBodyLengthUnit.MM,
         density_kg_m3=7800.0,
         name="op",
     ),
@@ -169,8 +166,13 @@ with psycopg.connect(host="127.0.0.1", port=5432, user="postgres", dbname=name) 
     retried = conn.execute(
         "SELECT count(*) FROM jobs WHERE kind='ensemble_batch' AND attempts > 1"
     ).fetchone()[0]
+    audit = conn.execute(
+        "SELECT key_name, method, status_code, count(*) FROM audit_log GROUP BY 1, 2, 3 ORDER BY 1, 2, 3"
+    ).fetchall()
+    owners = conn.execute("SELECT DISTINCT owner_key FROM ensembles").fetchall()
 print("members per ensemble (id, rows, distinct, min, max):", rows)
 print("batch jobs (status, count, max attempts):", jobs, "; re-run after the kill:", retried)
+print("audit log (key, method, status, count):", audit, "; ensembles' owners:", owners)
 for p in procs.values():
     if p.poll() is None:
         os.killpg(p.pid, signal.SIGTERM)
