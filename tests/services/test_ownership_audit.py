@@ -33,25 +33,28 @@ def _key(settings, admin: bool = False) -> tuple[str, str]:
 
 
 @pytest.fixture(scope="module")
-def three(app, settings):
-    """Clients of two ordinary keys (alice, bob) and of an admin key, with their key names."""
+def three(app, client, settings):
+    """Clients of two ordinary keys (alice, bob) and of an admin key, with their key names.
+
+    Not entered as context managers: leaving one would run the shared app's shutdown (its job
+    runner stops for every later test); the session's ``client`` fixture started the app."""
     out = {}
     for who, admin in (("alice", False), ("bob", False), ("admin", True)):
         name, key = _key(settings, admin)
-        client = TestClient(app, raise_server_exceptions=False, headers={"X-API-Key": key})
-        out[who] = (name, client.__enter__())
-    yield out
-    for _, c in out.values():
-        c.__exit__(None, None, None)
+        out[who] = (name, TestClient(app, raise_server_exceptions=False, headers={"X-API-Key": key}))
+    return out
 
 
 def _fragment(client, example_mesh_bytes, name: str) -> dict:
+    """A new fragment of this client's key: a density of its own, so that no other test's
+    fragment (the same mesh, unit and density) is found instead."""
+    density = 7700 + uuid.uuid4().int % 200_000 / 1000
     r = client.post(
         "/fragments",
         files={"mesh": ("f.stl", example_mesh_bytes, "application/octet-stream")},
-        data={"length_unit": "mm", "density_kg_m3": "7800", "name": name},
+        data={"length_unit": "mm", "density_kg_m3": repr(density), "name": name},
     )
-    assert r.status_code in (200, 201), r.text
+    assert r.status_code == 201, r.text
     return r.json()
 
 
