@@ -68,6 +68,12 @@ def flat_column_names(stations_m=()) -> list[str]:
     return out
 
 
+def csv_column_name(name: str) -> str:
+    """The members CSV's name of a flat column: angular speeds and rates in deg/s
+    (``final_angular_speed_rad_s`` -> ``final_angular_speed_deg_s``), everything else as is."""
+    return name.replace("_rad_s", "_deg_s")
+
+
 @dataclass
 class MemberResults:
     """Results of a set of members, column by column.
@@ -235,9 +241,7 @@ class MemberResults:
         # catalogue's statistics.csv give them (one unit per quantity in what people read; issue
         # 25, item 7); Parquet and the API keep the library's SI rad/s, the unit in every name
         flat = {
-            (k.replace("_rad_s", "_deg_s") if "_rad_s" in k else k): (
-                np.degrees(np.asarray(v, dtype=float)) if "_rad_s" in k else v
-            )
+            csv_column_name(k): (np.degrees(np.asarray(v, dtype=float)) if "_rad_s" in k else v)
             for k, v in self.flat_columns().items()
         }
         names = list(flat)

@@ -186,12 +186,17 @@ def test_member_export_is_every_library_column_bit_for_bit(client, app, with_his
     with app.state.sessions() as s:
         spec = _science(session=s, blobs=app.state.blobs, ensemble=s.get(Ensemble, e["id"]))
     ref = run_members(spec, indices=np.arange(6), workers=1, progress=False).flat_columns()
-    missing = [c for c in ref if c not in table.column_names]
-    assert not missing, f"library columns missing from the export: {missing}"
-    assert list(ref) == table.column_names, "the same columns in the library's order"
-    from fragmodel.ensemble.results import flat_column_names
+    from fragmodel.ensemble.results import csv_column_name, flat_column_names
 
-    assert table.column_names == flat_column_names([2.0]), "one list: MEMBER_COLUMNS"
+    # the CSV names angular speeds in deg/s (issue 25, item 7); Parquet keeps the library's rad/s
+    named = csv_column_name if fmt == "csv" else str
+    missing = [c for c in ref if named(c) not in table.column_names]
+    assert not missing, f"library columns missing from the export: {missing}"
+    assert [named(c) for c in ref] == table.column_names, "the same columns in the library's order"
+    assert table.column_names == [named(c) for c in flat_column_names([2.0])], "one list: MEMBER_COLUMNS"
+    if fmt == "csv":
+        got = table.column("final_angular_speed_deg_s").to_numpy(zero_copy_only=False)
+        assert np.array_equal(got, np.degrees(np.asarray(ref["final_angular_speed_rad_s"], dtype=float)))
     for name in (
         "mach_clamped_evaluations",
         "tumbling_alignment_max_axis",
